@@ -1,0 +1,1 @@
+"""The actor runtime, the agents and the CLI of boxpush."""

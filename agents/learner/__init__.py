@@ -1,0 +1,1 @@
+"""The learning/evolution agent: GA, Q-learning, arbitrator, local dynamic model."""

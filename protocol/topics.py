@@ -1,0 +1,141 @@
+"""Topics: each message model bound to its key expression under ``boxpush/<run>/``.
+
+A topic's key may hold one ``{id}`` placeholder for per-agent streams
+(``robot/{id}/sense``). :meth:`Topic.key` fills it; :meth:`Topic.pattern` puts ``*`` there so a
+subscriber hears every agent's stream; :func:`topic_for_key` maps a concrete key back to its
+topic (the recorder and the replay tools need that to pick a schema).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from typing import Generic, TypeVar
+
+from protocol import messages as m
+
+__all__ = [
+    "ALIVE",
+    "ALL_TOPICS",
+    "ADVICE",
+    "BEGIN",
+    "BLOCKED",
+    "BOX_FOUND",
+    "CAMERA",
+    "COMMAND",
+    "DONE",
+    "DRIVE",
+    "EXPERIENCE",
+    "GOAL",
+    "GROUND_TRUTH",
+    "HEARTBEAT",
+    "LEADER",
+    "PREFIX",
+    "PUSH",
+    "READY",
+    "SENSE",
+    "STRATEGY_REQUEST",
+    "Topic",
+    "WORLD_STATE",
+    "alive_key",
+    "run_prefix",
+    "topic_for_key",
+    "validate_run_name",
+]
+
+M = TypeVar("M", bound=m.Message)
+
+PREFIX = "boxpush"
+#: Liveliness tokens live here: ``boxpush/<run>/alive/<agent-id>``.
+ALIVE = "alive"
+_RUN_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
+
+
+def validate_run_name(run: str) -> str:
+    """Return ``run`` if it is a usable key chunk, else raise ValueError naming the problem."""
+    if not _RUN_NAME.match(run):
+        raise ValueError(
+            f"run name {run!r} must be 1-64 characters of letters, digits, '_', '.', '-' "
+            "and start with a letter or digit (it becomes a zenoh key chunk)"
+        )
+    return run
+
+
+def run_prefix(run: str) -> str:
+    """The key prefix of every key of ``run``."""
+    return f"{PREFIX}/{validate_run_name(run)}"
+
+
+def alive_key(run: str, agent: str) -> str:
+    """The liveliness token key of ``agent`` in ``run``."""
+    return f"{run_prefix(run)}/{ALIVE}/{agent}"
+
+
+@dataclass(frozen=True)
+class Topic(Generic[M]):
+    """A message type bound to a key expression, relative to the run prefix."""
+
+    suffix: str
+    model: type[M]
+
+    @property
+    def per_agent(self) -> bool:
+        """True when the key has an ``{id}`` placeholder (one stream per agent)."""
+        return "{id}" in self.suffix
+
+    def key(self, run: str, id: str | None = None) -> str:
+        """The concrete key of this topic in ``run`` (``id`` fills the placeholder)."""
+        if self.per_agent:
+            if not id:
+                raise ValueError(f"topic {self.suffix!r} needs an id")
+            return f"{run_prefix(run)}/{self.suffix.replace('{id}', id)}"
+        if id is not None:
+            raise ValueError(f"topic {self.suffix!r} takes no id")
+        return f"{run_prefix(run)}/{self.suffix}"
+
+    def pattern(self, run: str) -> str:
+        """A key expression that matches every stream of this topic in ``run``."""
+        return f"{run_prefix(run)}/{self.suffix.replace('{id}', '*')}"
+
+    def id_of(self, run: str, key: str) -> str | None:
+        """The placeholder value of a concrete ``key`` of this topic, or None."""
+        rx = _topic_regex(self.pattern(run))
+        match = rx.match(key)
+        return match.group(1) if match and self.per_agent else None
+
+
+def _topic_regex(pattern: str) -> re.Pattern[str]:
+    return re.compile("^" + re.escape(pattern).replace(r"\*", "([^/]+)") + "$")
+
+
+HEARTBEAT = Topic("heartbeat/{id}", m.Heartbeat)
+GROUND_TRUTH = Topic("world/truth", m.GroundTruth)
+CAMERA = Topic("world/camera", m.CameraFrame)
+SENSE = Topic("robot/{id}/sense", m.Sense)
+DRIVE = Topic("robot/{id}/drive", m.Drive)
+PUSH = Topic("robot/{id}/push", m.Push)
+GOAL = Topic("world/goal", m.Goal)
+WORLD_STATE = Topic("vision/state", m.WorldState)
+BOX_FOUND = Topic("team/found", m.BoxFound)
+LEADER = Topic("team/leader", m.Leader)
+STRATEGY_REQUEST = Topic("learner/request", m.StrategyRequest)
+ADVICE = Topic("learner/advice", m.Advice)
+COMMAND = Topic("team/command", m.Command)
+READY = Topic("team/ready", m.Ready)
+BLOCKED = Topic("team/blocked", m.Blocked)
+BEGIN = Topic("team/begin", m.Begin)
+EXPERIENCE = Topic("learner/experience", m.Experience)
+DONE = Topic("team/done", m.Done)
+
+ALL_TOPICS: tuple[Topic[m.Message], ...] = (
+    HEARTBEAT, GROUND_TRUTH, CAMERA, SENSE, DRIVE, PUSH, GOAL, WORLD_STATE, BOX_FOUND, LEADER,
+    STRATEGY_REQUEST, ADVICE, COMMAND, READY, BLOCKED, BEGIN, EXPERIENCE, DONE,
+)  # type: ignore[assignment]
+
+
+def topic_for_key(run: str, key: str) -> Topic[m.Message] | None:
+    """The topic whose key expression matches the concrete ``key`` of ``run``, if any."""
+    for topic in ALL_TOPICS:
+        if _topic_regex(topic.pattern(run)).match(key):
+            return topic
+    return None

@@ -1,0 +1,250 @@
+"""The transport seam under the typed bus: zenoh for real, in-memory for unit tests.
+
+A transport moves bytes between keys and tells who is alive; it knows nothing of message types.
+Callbacks may run on a foreign thread (zenoh's): they must only copy and hand off, never block
+or call back into the transport (zenoh-python's rule).
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Literal, Protocol
+
+import zenoh
+
+__all__ = [
+    "DEFAULT_ENDPOINT",
+    "DataCallback",
+    "LivelinessCallback",
+    "MemoryNetwork",
+    "MemoryTransport",
+    "Transport",
+    "TransportConfig",
+    "ZenohTransport",
+]
+
+#: Where ``boxpush run`` opens its embedded router, and where agents connect by default.
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+
+DataCallback = Callable[[str, bytes], None]
+LivelinessCallback = Callable[[str, bool], None]
+Mode = Literal["peer", "client", "router"]
+
+
+class Handle(Protocol):
+    """Something declared on a transport that can be undeclared."""
+
+    def undeclare(self) -> None: ...
+
+
+class Transport(Protocol):
+    """Bytes pub/sub plus liveliness tokens."""
+
+    def put(self, key: str, payload: bytes, *, droppable: bool = False) -> None: ...
+
+    def subscribe(self, keyexpr: str, callback: DataCallback) -> Handle: ...
+
+    def declare_token(self, key: str) -> Handle: ...
+
+    def watch_liveliness(self, keyexpr: str, callback: LivelinessCallback) -> Handle: ...
+
+    def close(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class TransportConfig:
+    """How a process joins the zenoh network.
+
+    The default is a client of a router on loopback, with multicast scouting off, so nothing
+    leaves the machine unless an endpoint says so. ``config_file`` (a zenoh JSON5 config: TLS,
+    access control…) is loaded first and the other fields override it.
+    """
+
+    mode: Mode = "client"
+    connect: tuple[str, ...] = (DEFAULT_ENDPOINT,)
+    listen: tuple[str, ...] = ()
+    lease_ms: int | None = None
+    multicast_scouting: bool = False
+    config_file: str | None = None
+    extra: dict[str, object] = field(default_factory=dict)
+
+    def to_zenoh(self) -> zenoh.Config:
+        """The zenoh ``Config`` for this transport."""
+        cfg = zenoh.Config.from_file(self.config_file) if self.config_file else zenoh.Config()
+        cfg.insert_json5("mode", json.dumps(self.mode))
+        cfg.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
+        cfg.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
+        cfg.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))
+        if self.lease_ms is not None:
+            cfg.insert_json5("transport/link/tx/lease", json.dumps(self.lease_ms))
+        for key, value in self.extra.items():
+            cfg.insert_json5(key, json.dumps(value))
+        return cfg
+
+
+class ZenohTransport:
+    """A :class:`Transport` over one zenoh session."""
+
+    def __init__(self, config: TransportConfig) -> None:
+        self._session = zenoh.open(config.to_zenoh())
+        self._publishers: dict[tuple[str, bool], zenoh.Publisher] = {}
+        self._declared: list[Handle] = []
+        self._lock = threading.Lock()
+
+    @property
+    def session(self) -> zenoh.Session:
+        """The underlying session (for tools that need raw zenoh)."""
+        return self._session
+
+    def put(self, key: str, payload: bytes, *, droppable: bool = False) -> None:
+        """Publish ``payload``; reliable (blocking on congestion) unless ``droppable``."""
+        publisher = self._publishers.get((key, droppable))
+        if publisher is None:
+            publisher = self._session.declare_publisher(
+                key,
+                congestion_control=(
+                    zenoh.CongestionControl.DROP if droppable else zenoh.CongestionControl.BLOCK
+                ),
+            )
+            self._publishers[(key, droppable)] = publisher
+        publisher.put(payload)
+
+    def subscribe(self, keyexpr: str, callback: DataCallback) -> Handle:
+        """Call ``callback(key, payload)`` on zenoh's thread for every sample on ``keyexpr``."""
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            callback(str(sample.key_expr), sample.payload.to_bytes())
+
+        return self._remember(self._session.declare_subscriber(keyexpr, on_sample))
+
+    def declare_token(self, key: str) -> Handle:
+        """Declare a liveliness token: alive while this session is."""
+        return self._remember(self._session.liveliness().declare_token(key))
+
+    def watch_liveliness(self, keyexpr: str, callback: LivelinessCallback) -> Handle:
+        """Report tokens on ``keyexpr`` appearing (True) and vanishing (False), history first."""
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            callback(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+
+        sub = self._session.liveliness().declare_subscriber(keyexpr, on_sample, history=True)
+        return self._remember(sub)
+
+    def _remember(self, handle: Handle) -> Handle:
+        with self._lock:
+            self._declared.append(handle)
+        return handle
+
+    def close(self) -> None:
+        """Undeclare everything explicitly, then close the session (zenoh-python #434)."""
+        with self._lock:
+            declared, self._declared = self._declared, []
+        for handle in reversed(declared):
+            _quietly_undeclare(handle)
+        for publisher in self._publishers.values():
+            _quietly_undeclare(publisher)
+        self._publishers.clear()
+        if not self._session.is_closed():
+            self._session.close()
+
+
+def _quietly_undeclare(handle: Handle) -> None:
+    # Undeclaring twice, or after the peer went away, raises; at shutdown that is no news.
+    try:
+        handle.undeclare()
+    except zenoh.ZError:
+        pass
+
+
+def _matches(keyexpr: str, key: str) -> bool:
+    return bool(zenoh.KeyExpr(keyexpr).intersects(zenoh.KeyExpr(key)))
+
+
+class MemoryNetwork:
+    """An in-process stand-in for a zenoh network, shared by several MemoryTransports."""
+
+    def __init__(self) -> None:
+        self.lock = threading.RLock()
+        self.subscribers: list[tuple[str, DataCallback]] = []
+        self.tokens: dict[str, int] = {}
+        self.watchers: list[tuple[str, LivelinessCallback]] = []
+
+    def transport(self) -> MemoryTransport:
+        """A new endpoint on this network."""
+        return MemoryTransport(self)
+
+
+class _MemoryHandle:
+    def __init__(self, undo: Callable[[], None]) -> None:
+        self._undo: Callable[[], None] | None = undo
+
+    def undeclare(self) -> None:
+        if self._undo is not None:
+            undo, self._undo = self._undo, None
+            undo()
+
+
+class MemoryTransport:
+    """A :class:`Transport` that delivers synchronously inside one process (unit tests only)."""
+
+    def __init__(self, network: MemoryNetwork) -> None:
+        self._net = network
+        self._handles: list[_MemoryHandle] = []
+
+    def put(self, key: str, payload: bytes, *, droppable: bool = False) -> None:
+        """Deliver ``payload`` to every matching subscriber, now, on this thread."""
+        with self._net.lock:
+            targets = [cb for expr, cb in self._net.subscribers if _matches(expr, key)]
+        for callback in targets:
+            callback(key, bytes(payload))
+
+    def subscribe(self, keyexpr: str, callback: DataCallback) -> Handle:
+        """Register ``callback`` for keys matching ``keyexpr``."""
+        entry = (keyexpr, callback)
+        with self._net.lock:
+            self._net.subscribers.append(entry)
+        return self._keep(lambda: self._net.subscribers.remove(entry))
+
+    def declare_token(self, key: str) -> Handle:
+        """Announce ``key`` as alive until undeclared or closed."""
+        with self._net.lock:
+            self._net.tokens[key] = self._net.tokens.get(key, 0) + 1
+            watchers = [cb for expr, cb in self._net.watchers if _matches(expr, key)]
+        for callback in watchers:
+            callback(key, True)
+        return self._keep(lambda: self._drop_token(key))
+
+    def _drop_token(self, key: str) -> None:
+        with self._net.lock:
+            self._net.tokens[key] -= 1
+            gone = self._net.tokens[key] == 0
+            if gone:
+                del self._net.tokens[key]
+            watchers = [cb for expr, cb in self._net.watchers if _matches(expr, key)]
+        if gone:
+            for callback in watchers:
+                callback(key, False)
+
+    def watch_liveliness(self, keyexpr: str, callback: LivelinessCallback) -> Handle:
+        """Report matching tokens now (history) and as they come and go."""
+        entry = (keyexpr, callback)
+        with self._net.lock:
+            self._net.watchers.append(entry)
+            present = [k for k in self._net.tokens if _matches(keyexpr, k)]
+        for key in present:
+            callback(key, True)
+        return self._keep(lambda: self._net.watchers.remove(entry))
+
+    def _keep(self, undo: Callable[[], None]) -> Handle:
+        handle = _MemoryHandle(undo)
+        self._handles.append(handle)
+        return handle
+
+    def close(self) -> None:
+        """Undeclare everything this endpoint declared."""
+        handles, self._handles = self._handles, []
+        for handle in reversed(handles):
+            handle.undeclare()

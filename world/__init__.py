@@ -1,0 +1,1 @@
+"""Pure, deterministic world model: scenarios, geometry, physics, camera."""

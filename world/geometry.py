@@ -1,0 +1,166 @@
+"""Box geometry shared by the physics and the learner's fitness.
+
+Conventions (one place, so the world and the learner cannot disagree):
+
+* All quantities are in the **box frame** unless a function says otherwise: origin at the box
+  centre, +x along the box's long side (its ``width``), angles counter-clockwise in radians.
+* ``beta`` in [0, 1) is a force *location*: the fraction of the perimeter walked
+  counter-clockwise from the middle of the +x face. So ``beta = 0`` is the middle of the +x
+  face, ``0.5`` the middle of the -x face for a square box (for a rectangle, see
+  :func:`perimeter_point`).
+* ``theta`` is a force *direction*: the angle of the pushing force in the box frame.
+* Robots only push: a force is feasible at a contact point when it points into the box within
+  ``push_cone`` of the inward normal. Infeasible forces contribute nothing.
+
+Every function is vectorised: ``beta`` and ``theta`` may have any shape ``(...)`` and the results
+broadcast accordingly, so the GA evaluates a whole population in one call.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "DEFAULT_PUSH_CONE",
+    "box_to_world",
+    "feasible",
+    "net_wrench",
+    "perimeter_point",
+    "robot_positions",
+    "spread_area",
+    "world_to_box",
+    "wrap_angle",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: Largest angle between a push and the face's inward normal that still pushes (a friction cone).
+DEFAULT_PUSH_CONE = math.radians(60.0)
+
+
+def wrap_angle(angle: ArrayLike) -> FloatArray:
+    """Wrap angles to [-pi, pi)."""
+    a = np.asarray(angle, dtype=np.float64)
+    return np.asarray((a + np.pi) % (2.0 * np.pi) - np.pi)
+
+
+def perimeter_point(beta: ArrayLike, size: tuple[float, float]) -> tuple[FloatArray, FloatArray]:
+    """Contact point and outward unit normal of perimeter location ``beta``, in the box frame.
+
+    Returns ``(points, normals)``, each of shape ``beta.shape + (2,)``. The walk starts at the
+    middle of the +x face and goes counter-clockwise: up the +x face, along +y, down -x, along -y,
+    and back up +x to the start. A corner belongs to the face that the walk leaves.
+    """
+    w, h = float(size[0]), float(size[1])
+    b = np.mod(np.asarray(beta, dtype=np.float64), 1.0)
+    s = b * 2.0 * (w + h)  # arc length from the start
+    # Face boundaries along the walk.
+    e1 = h / 2.0  # end of upper half of +x face (corner +w/2, +h/2)
+    e2 = e1 + w  # corner (-w/2, +h/2)
+    e3 = e2 + h  # corner (-w/2, -h/2)
+    e4 = e3 + w  # corner (+w/2, -h/2)
+    x = np.empty_like(s)
+    y = np.empty_like(s)
+    nx = np.zeros_like(s)
+    ny = np.zeros_like(s)
+    right_up = s < e1
+    top = (s >= e1) & (s < e2)
+    left = (s >= e2) & (s < e3)
+    bottom = (s >= e3) & (s < e4)
+    right_low = s >= e4
+    x[right_up], y[right_up], nx[right_up] = w / 2.0, s[right_up], 1.0
+    x[top], y[top], ny[top] = w / 2.0 - (s[top] - e1), h / 2.0, 1.0
+    x[left], y[left], nx[left] = -w / 2.0, h / 2.0 - (s[left] - e2), -1.0
+    x[bottom], y[bottom], ny[bottom] = -w / 2.0 + (s[bottom] - e3), -h / 2.0, -1.0
+    x[right_low], y[right_low], nx[right_low] = w / 2.0, -h / 2.0 + (s[right_low] - e4), 1.0
+    return np.stack([x, y], axis=-1), np.stack([nx, ny], axis=-1)
+
+
+def feasible(
+    beta: ArrayLike,
+    theta: ArrayLike,
+    size: tuple[float, float],
+    push_cone: float = DEFAULT_PUSH_CONE,
+) -> NDArray[np.bool_]:
+    """True where a push of direction ``theta`` at ``beta`` points into the box within the cone."""
+    _, normals = perimeter_point(beta, size)
+    t = np.asarray(theta, dtype=np.float64)
+    direction = np.stack([np.cos(t), np.sin(t)], axis=-1)
+    inward = -np.sum(direction * normals, axis=-1)
+    return np.asarray(inward >= math.cos(push_cone) - 1e-12)
+
+
+def net_wrench(
+    beta: ArrayLike,
+    theta: ArrayLike,
+    size: tuple[float, float],
+    force: ArrayLike = 1.0,
+    push_cone: float = DEFAULT_PUSH_CONE,
+) -> tuple[FloatArray, FloatArray]:
+    """Net force ``(..., 2)`` and torque ``(...)`` about the centre of pushes along the last axis.
+
+    ``beta``, ``theta`` and ``force`` have shape ``(..., n_robots)``. Infeasible pushes (see
+    :func:`feasible`) contribute nothing, because a robot cannot pull.
+    """
+    points, _ = perimeter_point(beta, size)
+    t = np.asarray(theta, dtype=np.float64)
+    ok = feasible(beta, t, size, push_cone)
+    magnitude = np.where(ok, np.broadcast_to(np.asarray(force, dtype=np.float64), t.shape), 0.0)
+    fx = magnitude * np.cos(t)
+    fy = magnitude * np.sin(t)
+    torque = points[..., 0] * fy - points[..., 1] * fx
+    return np.stack([fx.sum(axis=-1), fy.sum(axis=-1)], axis=-1), torque.sum(axis=-1)
+
+
+def robot_positions(beta: ArrayLike, size: tuple[float, float], radius: float) -> FloatArray:
+    """Where a disc robot of ``radius`` stands to push at ``beta``: just outside the face."""
+    points, normals = perimeter_point(beta, size)
+    return np.asarray(points + radius * normals)
+
+
+def spread_area(beta: ArrayLike, size: tuple[float, float], radius: float = 0.0) -> FloatArray:
+    """How spread out the robots are: the paper's ``S``.
+
+    For three or more robots, the area of their convex hull. The robots stand on a convex curve
+    (the box's perimeter offset by ``radius``), so their hull is the polygon of the robots taken
+    in perimeter order, and a shoelace over the sorted points is exact and vectorises. For two
+    robots (no area) it is their spacing; for one robot it is zero.
+    """
+    b = np.mod(np.asarray(beta, dtype=np.float64), 1.0)
+    n = b.shape[-1]
+    order = np.argsort(b, axis=-1)
+    pts = robot_positions(np.take_along_axis(b, order, axis=-1), size, radius)
+    if n == 1:
+        return np.zeros(b.shape[:-1])
+    if n == 2:
+        return np.asarray(np.linalg.norm(pts[..., 0, :] - pts[..., 1, :], axis=-1))
+    x, y = pts[..., 0], pts[..., 1]
+    cross = x * np.roll(y, -1, axis=-1) - np.roll(x, -1, axis=-1) * y
+    return np.asarray(0.5 * np.abs(cross.sum(axis=-1)))
+
+
+def box_to_world(pose: tuple[float, float, float], vectors: ArrayLike, *, points: bool = True
+                 ) -> FloatArray:
+    """Map box-frame points (or, with ``points=False``, directions) ``(..., 2)`` to the world."""
+    x, y, th = pose
+    c, s = math.cos(th), math.sin(th)
+    v = np.asarray(vectors, dtype=np.float64)
+    out = np.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]], axis=-1)
+    if points:
+        out = out + np.array([x, y])
+    return np.asarray(out)
+
+
+def world_to_box(pose: tuple[float, float, float], vectors: ArrayLike, *, points: bool = True
+                 ) -> FloatArray:
+    """Map world points (or, with ``points=False``, directions) ``(..., 2)`` into the box frame."""
+    x, y, th = pose
+    c, s = math.cos(th), math.sin(th)
+    v = np.asarray(vectors, dtype=np.float64)
+    if points:
+        v = v - np.array([x, y])
+    return np.asarray(np.stack([c * v[..., 0] + s * v[..., 1], -s * v[..., 0] + c * v[..., 1]],
+                               axis=-1))
