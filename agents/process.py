@@ -15,6 +15,7 @@ import os
 import sys
 from pathlib import Path
 
+from agents.lifetime import die_with_parent
 from agents.runtime import Agent, AgentOptions, run_agent
 from protocol.topics import validate_run_name
 from protocol.transport import DEFAULT_ENDPOINT, TransportConfig
@@ -90,6 +91,7 @@ def options_from_args(args: argparse.Namespace) -> AgentOptions:
 
 def main(argv: list[str] | None = None) -> int:
     """Parse, build and run one agent; the process exit code."""
+    die_with_parent()
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=args.log_level.upper(),
                         format=f"%(asctime)s {args.id or args.kind} %(levelname)s %(message)s")

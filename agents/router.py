@@ -12,6 +12,7 @@ import asyncio
 import signal
 import sys
 
+from agents.lifetime import die_with_parent
 from protocol.transport import DEFAULT_ENDPOINT, TransportConfig, ZenohTransport
 
 __all__ = ["main", "serve"]
@@ -40,6 +41,7 @@ async def serve(listen: list[str], connect: list[str], config_file: str | None) 
 
 def main(argv: list[str] | None = None) -> int:
     """Parse arguments and run the router."""
+    die_with_parent()
     p = argparse.ArgumentParser(prog="boxpush router", description="Run a zenoh router.")
     p.add_argument("--listen", action="append", default=None)
     p.add_argument("--connect", action="append", default=[])

@@ -17,7 +17,6 @@ import asyncio
 import contextlib
 import logging
 import signal
-from abc import ABC
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
@@ -50,7 +49,7 @@ class AgentOptions:
     params: dict[str, str] = field(default_factory=dict)
 
 
-class Agent(ABC):  # noqa: B024 - hooks have defaults; subclasses override what they need
+class Agent:
     """Base class of every agent: override ``setup``, ``run`` and ``teardown``.
 
     ``setup`` declares subscriptions and loads state; ``run`` is the agent's life (return =
@@ -140,8 +139,9 @@ async def _live(agent: Agent, failure: asyncio.Future[BaseException]) -> int:
         token = agent.bus.declare_alive()
         heartbeat = asyncio.create_task(_heartbeat(agent, agent.bus), name="heartbeat")
         agent.state = "running" if agent.state == "starting" else agent.state
-        runner = asyncio.ensure_future(agent.run())
-        done, _ = await asyncio.wait({runner, failure}, return_when=asyncio.FIRST_COMPLETED)
+        runner: asyncio.Future[None] = asyncio.ensure_future(agent.run())
+        waits: set[asyncio.Future[object]] = {runner, failure}  # type: ignore[arg-type]
+        done, _ = await asyncio.wait(waits, return_when=asyncio.FIRST_COMPLETED)
         if failure in done:
             runner.cancel()
             raise failure.result()

@@ -15,6 +15,7 @@ and never reaches the handler.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import inspect
 import logging
 import threading
@@ -104,10 +105,9 @@ class _Inbox(Generic[T]):
             if self._wake_pending:
                 return
             self._wake_pending = True
-        try:
+        # The loop may close while zenoh is still delivering: that is shutdown, not an error.
+        with contextlib.suppress(RuntimeError):
             self._loop.call_soon_threadsafe(self._wake)
-        except RuntimeError:  # the loop closed while zenoh was still delivering: shutdown
-            pass
 
     def _wake(self) -> None:
         with self._lock:

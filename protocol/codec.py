@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from functools import lru_cache
+from functools import cache
 from typing import TypeVar
 
 from pydantic import ValidationError
@@ -24,7 +24,7 @@ def encode(msg: Message) -> bytes:
     return msg.__pydantic_serializer__.to_json(msg)
 
 
-def decode(model: type[M], payload: bytes | bytearray | memoryview) -> M:
+def decode(model: type[M], payload: bytes | bytearray) -> M:
     """Validate ``payload`` as ``model``; raise :class:`DecodeError` naming the problem."""
     try:
         return model.model_validate_json(payload)
@@ -39,7 +39,7 @@ def schema_name(model: type[Message]) -> str:
     return model.__name__
 
 
-@lru_cache(maxsize=None)
+@cache
 def schema_bytes(model: type[Message]) -> bytes:
     """The JSON Schema of ``model`` as bytes, the ``jsonschema`` MCAP schema data."""
     return json.dumps(model.model_json_schema(), sort_keys=True).encode()

@@ -15,9 +15,9 @@ from typing import Generic, TypeVar
 from protocol import messages as m
 
 __all__ = [
+    "ADVICE",
     "ALIVE",
     "ALL_TOPICS",
-    "ADVICE",
     "BEGIN",
     "BLOCKED",
     "BOX_FOUND",
@@ -35,8 +35,8 @@ __all__ = [
     "READY",
     "SENSE",
     "STRATEGY_REQUEST",
-    "Topic",
     "WORLD_STATE",
+    "Topic",
     "alive_key",
     "run_prefix",
     "topic_for_key",

@@ -7,6 +7,7 @@ or call back into the transport (zenoh-python's rule).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import threading
 from collections.abc import Callable
@@ -148,15 +149,13 @@ class ZenohTransport:
             _quietly_undeclare(publisher)
         self._publishers.clear()
         if not self._session.is_closed():
-            self._session.close()
+            self._session.close()  # type: ignore[no-untyped-call]
 
 
 def _quietly_undeclare(handle: Handle) -> None:
     # Undeclaring twice, or after the peer went away, raises; at shutdown that is no news.
-    try:
+    with contextlib.suppress(zenoh.ZError):
         handle.undeclare()
-    except zenoh.ZError:
-        pass
 
 
 def _matches(keyexpr: str, key: str) -> bool:

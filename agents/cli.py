@@ -1,0 +1,136 @@
+"""``boxpush``: the command line. The top floor: it uses the supervisor, the log tools, the rest.
+
+Exit codes: 0 success (and after SIGINT/SIGTERM), 1 the episode did not reach its goal, 2 bad
+input (scenario, arguments, file), 3 the system could not start (router or an agent).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import signal
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from protocol.topics import validate_run_name
+from protocol.transport import DEFAULT_ENDPOINT
+
+__all__ = ["app", "main"]
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="Multi-robot box pushing (Wang & de Silva) as an actor system over zenoh.")
+
+#: Shipped scenarios, addressable by name (``boxpush run goal-change``).
+SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+
+
+def resolve_scenario_path(name: str) -> Path:
+    """A scenario file from a path or a shipped scenario's name; BadParameter if neither."""
+    path = Path(name)
+    if path.is_file():
+        return path
+    shipped = SCENARIO_DIR / f"{name}.toml"
+    if shipped.is_file():
+        return shipped
+    known = ", ".join(sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))) or "none"
+    raise typer.BadParameter(f"no scenario file {name!r} (shipped scenarios: {known})")
+
+
+@app.command(context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
+def agent(ctx: typer.Context) -> None:
+    """Run one agent: boxpush agent KIND [--id ID] [--connect EP] [--run RUN] …"""
+    from agents.process import main as agent_main
+
+    raise typer.Exit(agent_main(list(ctx.args)))
+
+
+@app.command()
+def router(
+    listen: Annotated[list[str] | None, typer.Option(help="endpoint to listen on")] = None,
+    connect: Annotated[list[str] | None, typer.Option(help="router to connect to")] = None,
+    zenoh_config: Annotated[Path | None, typer.Option(help="zenoh JSON5 config")] = None,
+) -> None:
+    """Run a zenoh router (the hub agents connect to)."""
+    from agents.router import main as router_main
+
+    argv = [a for ep in listen or [DEFAULT_ENDPOINT] for a in ("--listen", ep)]
+    argv += [a for ep in connect or [] for a in ("--connect", ep)]
+    if zenoh_config:
+        argv += ["--zenoh-config", str(zenoh_config)]
+    raise typer.Exit(router_main(argv))
+
+
+@app.command()
+def inspect(
+    file: Annotated[Path, typer.Argument(help="an .mcap file written by the recorder")],
+    as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+) -> None:
+    """Channels, schemas, counts, time span and rates of an MCAP log (also a truncated one)."""
+    from agents.inspect import inspect_file, render_text
+
+    try:
+        report = inspect_file(file)
+    except (OSError, ValueError) as exc:
+        typer.echo(f"boxpush inspect: {exc}", err=True)
+        raise typer.Exit(2) from None
+    if as_json:
+        typer.echo(json.dumps(report.to_dict(), indent=2))
+    else:
+        typer.echo(render_text(report))
+
+
+@app.command()
+def run(
+    scenario: Annotated[str, typer.Argument(help="scenario file or shipped name")] = "paper",
+    seed: Annotated[int | None, typer.Option(help="seed (default: the scenario's)")] = None,
+    speed: Annotated[str, typer.Option(help="real-time factor, or 'max'")] = "max",
+    out: Annotated[Path | None, typer.Option(help="the .mcap to write")] = None,
+    run_name: Annotated[str | None, typer.Option("--run", help="run name (key prefix)")] = None,
+    listen: Annotated[str, typer.Option(help="embedded router endpoint")] = DEFAULT_ENDPOINT,
+    knowledge: Annotated[Path | None, typer.Option(help="learner knowledge base file")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
+) -> None:
+    """Run the paper's system end to end on this machine and summarise the episode."""
+    from agents.episode_runner import EpisodeOptions, run_episode
+    from world.scenario import ScenarioError, load_scenario
+
+    path = resolve_scenario_path(scenario)
+    try:
+        loaded = load_scenario(path)
+        if speed != "max" and not float(speed) > 0:
+            raise ValueError(f"--speed must be a positive number or 'max', not {speed!r}")
+        seed_value = loaded.seed if seed is None else seed
+        name = validate_run_name(run_name or f"{path.stem}-{seed_value}")
+    except (ScenarioError, ValueError) as exc:
+        typer.echo(f"boxpush run: {exc}", err=True)
+        raise typer.Exit(2) from None
+    options = EpisodeOptions(
+        scenario_path=path, scenario=loaded, seed=seed_value, speed=speed, run=name,
+        endpoint=listen, out=out or Path("runs") / f"{name}.mcap", knowledge=knowledge,
+        json_output=as_json,
+    )
+    code, summary = asyncio.run(_run_with_signals(options, run_episode))
+    if as_json:
+        typer.echo(json.dumps(summary, indent=2))
+    raise typer.Exit(code)
+
+
+async def _run_with_signals(options: Any, runner: Any) -> tuple[int, dict[str, Any]]:
+    loop = asyncio.get_running_loop()
+    interrupted = asyncio.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, interrupted.set)
+    result: tuple[int, dict[str, Any]] = await runner(options, interrupted)
+    return result
+
+
+def main() -> None:
+    """Console-script entry point."""
+    app()
+
+
+if __name__ == "__main__":
+    sys.exit(app())

@@ -1,0 +1,97 @@
+"""Launch specs: which agents a run has, how to start each, and what to do when one dies.
+
+A spec is declarative (like dora's dataflow files): the supervisor turns it into processes. The
+default spec of ``boxpush run`` is built by :func:`episode_spec`; ``boxpush launch FILE`` reads
+the same structure from TOML.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+__all__ = ["AgentSpec", "LaunchSpec", "RestartPolicy", "episode_spec"]
+
+RestartMode = Literal["never", "on-failure", "always"]
+
+
+@dataclass(frozen=True)
+class RestartPolicy:
+    """When to restart an agent that exited, how often, and how long to wait first.
+
+    ``on-failure`` restarts after a non-zero exit or death by signal; ``always`` also after a
+    clean exit. The wait doubles from ``backoff_s`` up to ``max_backoff_s``.
+    """
+
+    mode: RestartMode = "on-failure"
+    max_restarts: int = 3
+    backoff_s: float = 0.2
+    max_backoff_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("never", "on-failure", "always"):
+            raise ValueError(f"restart mode {self.mode!r} is not never, on-failure or always")
+        if self.max_restarts < 0 or self.backoff_s < 0 or self.max_backoff_s < 0:
+            raise ValueError("restart counts and backoffs must be non-negative")
+
+    def should_restart(self, exit_code: int, restarts_so_far: int) -> bool:
+        """Whether an agent that exited with ``exit_code`` is started again."""
+        if restarts_so_far >= self.max_restarts or self.mode == "never":
+            return False
+        return self.mode == "always" or exit_code != 0
+
+    def delay(self, restarts_so_far: int) -> float:
+        """Seconds to wait before restart number ``restarts_so_far + 1``."""
+        return min(self.max_backoff_s, self.backoff_s * (2.0**restarts_so_far))
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """One agent process: its kind, id, extra arguments and restart policy."""
+
+    kind: str
+    id: str
+    args: tuple[str, ...] = ()
+    restart: RestartPolicy = field(default_factory=RestartPolicy)
+    #: The supervisor ends the episode as failed when a critical agent is gone for good.
+    critical: bool = False
+    host: str = "local"
+
+
+@dataclass(frozen=True)
+class LaunchSpec:
+    """A whole run: its name, the router endpoint and the agents."""
+
+    run: str
+    endpoint: str
+    agents: tuple[AgentSpec, ...]
+    start_router: bool = True
+
+    def agent(self, agent_id: str) -> AgentSpec:
+        """The spec of ``agent_id``; KeyError names the known ids."""
+        for spec in self.agents:
+            if spec.id == agent_id:
+                return spec
+        raise KeyError(f"no agent {agent_id!r} in run {self.run!r}; "
+                       f"agents: {', '.join(a.id for a in self.agents)}")
+
+
+def episode_spec(run: str, endpoint: str, *, robots: int, scenario: Path | None, seed: int,
+                 speed: str, out: Path, knowledge: Path | None = None) -> LaunchSpec:
+    """The paper's system: recorder, world, vision, learner and ``robots`` robots."""
+    common: tuple[str, ...] = ("--seed", str(seed))
+    if scenario is not None:
+        common += ("--scenario", str(scenario))
+    robot_ids = [f"robot-{i}" for i in range(1, robots + 1)]
+    expected = ",".join(["vision", "learner", "recorder", *robot_ids])
+    learner_args = common + (("--param", f"knowledge={knowledge}") if knowledge else ())
+    agents = [
+        AgentSpec("recorder", "recorder", (*common, "--out", str(out)), critical=True),
+        AgentSpec("world", "world", (*common, "--speed", speed, "--param", f"expect={expected}"),
+                  critical=True),
+        AgentSpec("vision", "vision", common),
+        AgentSpec("learner", "learner", learner_args),
+        *(AgentSpec("robot", rid, common) for rid in robot_ids),
+    ]
+    return LaunchSpec(run=run, endpoint=endpoint, agents=tuple(agents))
