@@ -1,0 +1,114 @@
+"""How fast the world runs at ``--speed max`` with three scripted robot processes.
+
+Starts a real router, the ``world`` agent and three ``agents.scripted:ScriptedRobot`` processes
+on loopback, follows ``GroundTruth`` and reports sim seconds per wall second (target: >= 50x
+real time on a 2-core machine). The physics alone is measured in the same run, side by side, by
+stepping ``World`` in this process with the same kind of commands.
+
+    python benchmarks/world.py [--sim-seconds 60] [--scenario scenarios/paper.toml]
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+# This file is named like the ``world`` package; keep its folder off the import path.
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).parent]
+
+import argparse
+import asyncio
+import math
+import socket
+import subprocess
+import time
+
+from protocol import messages as m
+from protocol import topics as t
+from protocol.bus import Bus
+from protocol.transport import TransportConfig, ZenohTransport
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def free_endpoint() -> str:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def spawn(args: list[str]) -> subprocess.Popen[bytes]:
+    return subprocess.Popen([sys.executable, "-m", *args], cwd=ROOT, start_new_session=True,
+                            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE)
+
+
+async def measure_processes(scenario: Path, sim_seconds: float, camera: bool) -> float:
+    endpoint = free_endpoint()
+    router = spawn(["agents.router", "--listen", endpoint])
+    assert router.stdout is not None
+    router.stdout.readline()  # "ready …": the router listens
+    run = "bench-world"
+    robots = ["robot-1", "robot-2", "robot-3"]
+    common = ["--run", run, "--connect", endpoint, "--scenario", str(scenario), "--seed", "1"]
+    params = ["--param", f"expect={','.join(robots)}"]
+    if not camera:
+        params += ["--param", "camera_scale=0.05"]
+    procs = [spawn(["agents.process", "world", "--id", "world", "--speed", "max",
+                    *common, *params])]
+    procs += [spawn(["agents.process", "agents.scripted:ScriptedRobot", "--id", r, *common])
+              for r in robots]
+    transport = ZenohTransport(TransportConfig(connect=(endpoint,)))
+    bus = Bus(transport, run, "bench")
+    marks: list[tuple[float, float]] = []
+    done = asyncio.Event()
+
+    def on_truth(msg: m.GroundTruth) -> None:
+        marks.append((time.perf_counter(), msg.header.sim_time))
+        if msg.header.sim_time >= 2.0 + sim_seconds:
+            done.set()
+
+    bus.subscribe(t.GROUND_TRUTH, on_truth)
+    try:
+        await asyncio.wait_for(done.wait(), 600)
+    finally:
+        bus.close()
+        for p in [*procs, router]:
+            p.terminate()
+        for p in [*procs, router]:
+            p.wait(10)
+    # Skip the first two sim seconds (start-up, imports, JIT-less warm-up of caches).
+    start = next(mk for mk in marks if mk[1] >= 2.0)
+    end = marks[-1]
+    return (end[1] - start[1]) / (end[0] - start[0])
+
+
+def measure_physics(scenario: Path, sim_seconds: float) -> float:
+    from world.physics import Drive, World
+    from world.scenario import load_scenario, resolve
+
+    world = World(resolve(load_scenario(scenario)))
+    ticks = int(sim_seconds * 10)
+    begin = time.perf_counter()
+    for k in range(ticks):
+        heading = 0.1 * k
+        world.step({r: Drive(30 * math.cos(heading + i), 30 * math.sin(heading + i))
+                    for i, r in enumerate(world.robot_ids)})
+        for r in world.robot_ids:
+            world.sense(r)
+    return world.sim_time / (time.perf_counter() - begin)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--sim-seconds", type=float, default=60.0)
+    p.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "paper.toml")
+    args = p.parse_args()
+    physics = measure_physics(args.scenario, args.sim_seconds)
+    full = asyncio.run(measure_processes(args.scenario, args.sim_seconds, camera=True))
+    print(f"physics + sensing alone, in process : {physics:8.1f} sim s / wall s")
+    print(f"world + 3 scripted robot processes  : {full:8.1f} sim s / wall s  "
+          f"(target >= 50; {full / physics:.2f}x of physics alone)")
+
+
+if __name__ == "__main__":
+    main()
