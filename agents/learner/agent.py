@@ -1,0 +1,160 @@
+"""The ``learner`` process: the paper's learning/evolution agent on the bus.
+
+It answers each ``StrategyRequest`` with an ``Advice`` (the GA proposal, the RL proposal, the
+arbitrator's probabilities and choice, the dynamic model's predictions) and folds each
+``Experience`` into the knowledge base, which it saves atomically after every update so that a
+restarted learner keeps what was learned.
+
+Determinism (for replay with a live learner swapped in): an ``Advice`` depends only on the
+request, the knowledge base and the seed. The learner learns toward the subgoal it aimed at, so
+it recomputes reward and next state from the experience's box poses relative to the decision it
+made for that (term, round); the leader's own reward (toward the final goal) stays in the log.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import OrderedDict
+from collections.abc import Sequence
+from pathlib import Path
+
+from agents.learner import knowledge, qlearning
+from agents.learner.decide import (
+    Assignment,
+    Decision,
+    Experience,
+    TaskState,
+    decide,
+    learn,
+    situate,
+)
+from agents.learner.dynamics import Observation, Prediction
+from agents.learner.params import LearnerParams
+from agents.learner.planner import Obstacle
+from agents.runtime import Agent, AgentOptions
+from protocol import messages as m
+from protocol import topics as t
+from world.scenario import Scenario, load_scenario
+
+__all__ = ["LearnerAgent", "advice_message", "task_state"]
+
+log = logging.getLogger(__name__)
+
+#: Decisions remembered for matching experiences (a few rounds of slack is plenty).
+REMEMBERED_DECISIONS = 64
+
+
+def task_state(req: m.StrategyRequest, scenario: Scenario) -> TaskState:
+    """The learner's view of a request."""
+    s = scenario
+    return TaskState(
+        box=(req.box.x, req.box.y, req.box.theta), box_size=(s.box.size[0], s.box.size[1]),
+        goal=(req.goal.x, req.goal.y), robots=tuple(req.robots),
+        robot_radius=s.robots.radius, max_force=s.robots.max_force,
+        arena=(s.world.size[0], s.world.size[1]), goal_theta=req.goal.theta,
+        obstacles=tuple(Obstacle((o.x, o.y), (o.width, o.height)) for o in req.obstacles),
+        term=req.term, round=req.round,
+    )
+
+
+def _assignments(items: Sequence[Assignment]) -> list[m.Assignment]:
+    # Beta is a fraction of the perimeter: wrap it into [0, 1) as the protocol requires.
+    return [m.Assignment(robot=a.robot, theta=a.theta, beta=(a.beta % 1.0) % 1.0, force=a.force)
+            for a in items]
+
+
+def _prediction(p: Prediction) -> m.Prediction:
+    return m.Prediction(dx=p.displacement[0], dy=p.displacement[1], dtheta=p.rotation,
+                        distance=max(0.0, p.distance), reward=p.reward)
+
+
+def advice_message(d: Decision) -> m.Advice:
+    """The ``Advice`` of a decision."""
+    arb = d.arbitration
+    ga = m.Proposal(source="ga", assignments=_assignments(d.ga.assignments),
+                    score=d.ga.fitness, generations=d.ga.generations,
+                    prediction=_prediction(d.ga.prediction))
+    rl = m.Proposal(source="rl", assignments=_assignments(d.rl.assignments),
+                    score=d.rl.q_value, action=d.rl.action, visits=d.rl.visits,
+                    prediction=_prediction(d.rl.prediction))
+    return m.Advice(
+        term=d.term, round=d.round, subgoal=m.GoalPose(x=d.subgoal[0], y=d.subgoal[1]),
+        alpha=d.alpha, state=d.state_bin, ga=ga, rl=rl, p_ga=arb.p_ga, p_rl=arb.p_rl,
+        choice=arb.choice, assignments=_assignments(d.assignments),
+        arbitration={"ga_value": arb.ga_value, "rl_value": arb.rl_value,
+                     "ga_predicted": arb.inputs.ga_predicted,
+                     "rl_predicted": arb.inputs.rl_predicted,
+                     "rl_q": arb.inputs.rl_q, "rl_visits": float(arb.inputs.rl_visits),
+                     "action": float(d.action)},
+    )
+
+
+class LearnerAgent(Agent):
+    """The learning/evolution agent (kind ``learner``)."""
+
+    kind = "learner"
+
+    def __init__(self, options: AgentOptions) -> None:
+        super().__init__(options)
+        self.scenario = load_scenario(options.scenario) if options.scenario else Scenario()
+        self.params = LearnerParams()
+        default_kb = (options.out or Path("runs") / options.run).with_suffix(".knowledge.json")
+        self.kb_path = Path(options.params.get("knowledge", str(default_kb)))
+        self.kb = knowledge.load(self.kb_path, self.params)
+        self._decisions: OrderedDict[tuple[int, int], Decision] = OrderedDict()
+        self.answered = 0
+        self.learned = 0
+
+    async def setup(self) -> None:
+        """Listen for requests and experiences."""
+        self.bus.subscribe(t.STRATEGY_REQUEST, self._on_request)
+        self.bus.subscribe(t.EXPERIENCE, self._on_experience)
+
+    def heartbeat_info(self) -> dict[str, str | int | float | bool | None]:
+        """Requests answered, experiences learned, knowledge rounds."""
+        return {"answered": self.answered, "learned": self.learned, "rounds": self.kb.rounds}
+
+    def _on_request(self, req: m.StrategyRequest) -> None:
+        self.bus.sim_time = req.header.sim_time
+        state = task_state(req, self.scenario)
+        decision = decide(state, self.kb, self.params, self.options.seed)
+        self._decisions[(req.term, req.round)] = decision
+        while len(self._decisions) > REMEMBERED_DECISIONS:
+            self._decisions.popitem(last=False)
+        self.bus.publish(t.ADVICE, advice_message(decision))
+        self.answered += 1
+
+    def _on_experience(self, exp: m.Experience) -> None:
+        decision = self._decisions.get((exp.term, exp.round))
+        if decision is None or exp.source == "leader":
+            return  # not our advice (a fallback round, or from before a restart)
+        experience = self._experience(exp, decision)
+        self.kb = learn(self.kb, experience, self.params)
+        knowledge.save(self.kb, self.kb_path)
+        self.learned += 1
+
+    def _experience(self, exp: m.Experience, decision: Decision) -> Experience:
+        s = self.scenario
+        target = decision.subgoal
+        before = (exp.box_before.x, exp.box_before.y, exp.box_before.theta)
+        after = (exp.box_after.x, exp.box_after.y, exp.box_after.theta)
+        d0 = ((before[0] - target[0]) ** 2 + (before[1] - target[1]) ** 2) ** 0.5
+        d1 = ((after[0] - target[0]) ** 2 + (after[1] - target[1]) ** 2) ** 0.5
+        next_state = TaskState(
+            box=after, box_size=(s.box.size[0], s.box.size[1]),
+            goal=(exp.goal.x, exp.goal.y), robots=tuple(a.robot for a in exp.assignments)
+            or ("a", "b"), robot_radius=s.robots.radius, max_force=s.robots.max_force,
+            arena=(s.world.size[0], s.world.size[1]),
+        )
+        reached = ((after[0] - exp.goal.x) ** 2 + (after[1] - exp.goal.y) ** 2) ** 0.5 \
+            <= s.goal.tolerance
+        pushes = [(a.theta, a.beta, a.force) for a in exp.assignments]
+        obs = Observation.from_round(pushes, (s.box.size[0], s.box.size[1]), before, after,
+                                     exp.duration or 1.0, self.params.push_cone) \
+            if pushes else None
+        return Experience(
+            state_bin=decision.state_bin, action=decision.action,
+            chosen="rl" if exp.source == "rl" else "ga",
+            reward=qlearning.reward(d0, d1), next_state_bin=situate(next_state, self.params)[2],
+            done=reached, observation=obs,
+        )
