@@ -1,0 +1,554 @@
+"""The physical world: a top-down pymunk simulation of the arena, the box and the robots.
+
+* Fixed ``dt``; :meth:`World.step` is one control tick of ``physics.substeps`` steps. There is
+  no gravity (the floor is the x-y plane); walls are static segments, obstacles static boxes.
+* Floor friction on the box follows the "control body" idea of pymunk's ``examples/tank.py``: a
+  ``PivotJoint`` and a ``GearJoint`` to the static body with ``max_bias = 0`` only cancel velocity,
+  up to their ``max_force``. The forces are the sliding friction ``mu m g`` and its rotational
+  equivalent, shared between translation and rotation by an ellipsoidal limit surface (Lee &
+  Cutkosky 1991): a box that is already sliding turns easily, as a real one does.
+* Robots are discs joined to kinematic control bodies (tank.py again): a :class:`Drive` sets the
+  control body's velocity, and the joints' ``max_force`` (the robot's traction) is far below the
+  box's friction, so a robot driving into the box does not move it.
+* A :class:`Push` applies a force at the robot's contact point only while the robot stands at the
+  push's standing point (see ``world.geometry``); the robot then tracks that point as the box
+  moves. The force falls linearly with the contact's speed and vanishes at ``max_speed`` -- a
+  motor's force-speed line -- which caps the box's speed (Coulomb friction alone would not).
+
+Deterministic: no clock, no global random state; same scenario and commands, same floats.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pymunk
+from pymunk import Vec2d
+
+from world.geometry import feasible, perimeter_point, robot_positions
+from world.scenario import Goal, GoalEvent, GoalTarget, Pose, ResolvedScenario, effective_goal
+
+__all__ = [
+    "BoxState", "Drive", "ObstacleReading", "Push", "RobotSighting", "RobotState", "Scene",
+    "SenseReading", "Snapshot", "WallReading", "World", "build_scene", "mean_footprint_radius",
+]
+
+# Tuned constants (arena units are cm, so forces are in kg cm / s^2).
+GRAVITY = 981.0  # cm/s^2: turns the scenario's mass and mu into a friction force
+ROBOT_MASS = 2.0  # kg; a small mobile base
+# Traction of a robot's drive: 500 cm/s^2 for a 2 kg robot, a fifth of the default box's sliding
+# friction, so even three robots bumping into the box cannot slide it -- only a Push does.
+DRIVE_FORCE = 1000.0
+TURN_RATE = 2.0 * math.pi  # rad/s; a robot turns to face its motion within half a second
+CREEP_SPEED = 0.05  # units/s; a box slower than this (also at its rim) is at rest
+TRACK_TIME = 0.1  # s; a pushing robot closes its offset from the standing point in about this
+CONTACT_TOLERANCE = 3.0  # units; a Push only counts this close to its standing point
+TOUCH_TOLERANCE = 1.0  # units; beyond pymunk's collision slop (0.1), so resting contact counts
+WALL_RADIUS = 5.0  # units; thick enough that nothing tunnels, placed outside the arena
+SURFACE_FRICTION = 0.4  # between bodies (robot on box, box on wall), not the floor
+ODOMETRY_SIGMA_XY = 0.5  # units; a few wheel-slip millimetres per reading
+ODOMETRY_SIGMA_THETA = 0.01  # rad; about half a degree
+_ODOMETRY_STREAM = 0x0D0  # salts the odometry seed so its noise is independent of resolve()'s
+_WALLS = ("west", "east", "south", "north")
+_ROBOT, _WALL, _OBSTACLE, _BOX = 1, 2, 3, 4  # pymunk collision types
+
+
+@dataclass(frozen=True)
+class Drive:
+    """Velocity set-point for one tick, world frame, units/s (clipped to ``max_speed``)."""
+
+    vx: float
+    vy: float
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.vx) and math.isfinite(self.vy)):
+            raise ValueError(f"non-finite Drive {self}")
+
+
+@dataclass(frozen=True)
+class Push:
+    """Push at perimeter location ``beta`` in direction ``theta`` (box frame) with ``force``."""
+
+    beta: float
+    theta: float
+    force: float
+
+    def __post_init__(self) -> None:
+        if not all(math.isfinite(v) for v in (self.beta, self.theta, self.force)):
+            raise ValueError(f"non-finite Push {self}")
+
+
+Command = Drive | Push
+
+
+@dataclass(frozen=True)
+class BoxState:
+    """The box's true pose and velocity (world frame)."""
+
+    x: float
+    y: float
+    theta: float
+    vx: float
+    vy: float
+    omega: float
+
+
+@dataclass(frozen=True)
+class RobotState:
+    """A robot's true pose and velocity, and how its last Push fared.
+
+    ``in_contact``: it stands within ``CONTACT_TOLERANCE`` of its Push's standing point (False
+    when its last command was not a Push); ``push_applied``: a push force acted this tick.
+    """
+
+    id: str
+    x: float
+    y: float
+    theta: float
+    vx: float
+    vy: float
+    in_contact: bool
+    push_applied: bool
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """Ground truth after a tick: the effective goal and whether the task is complete."""
+
+    tick: int
+    sim_time: float
+    box: BoxState
+    robots: tuple[RobotState, ...]
+    goal: Goal
+    complete: bool
+
+
+@dataclass(frozen=True)
+class RobotSighting:
+    """Another robot within sensor range: its id, true position and surface distance."""
+
+    id: str
+    x: float
+    y: float
+    distance: float
+
+
+@dataclass(frozen=True)
+class WallReading:
+    """Distance from the robot's centre to a wall (``west`` x=0, ``south`` y=0, ...)."""
+
+    wall: str
+    distance: float
+
+
+@dataclass(frozen=True)
+class ObstacleReading:
+    """An obstacle within range: index in the scenario, its rectangle, its distance."""
+
+    index: int
+    x: float
+    y: float
+    width: float
+    height: float
+    angle: float
+    distance: float
+
+
+@dataclass(frozen=True)
+class SenseReading:
+    """What one robot's own sensors report; distances are from the robot's centre.
+
+    ``pose`` is odometry (truth plus seeded gaussian noise of ``ODOMETRY_SIGMA_*``, the same for
+    the same tick); ``box`` is the box's world pose only when its nearest point is within
+    ``sensor_range``; ``bumped``: it touched a wall, an obstacle or a robot during the last tick.
+    """
+
+    robot: str
+    tick: int
+    sim_time: float
+    pose: Pose
+    vx: float
+    vy: float
+    box: Pose | None
+    robots: tuple[RobotSighting, ...]
+    walls: tuple[WallReading, ...]
+    obstacles: tuple[ObstacleReading, ...]
+    touching_box: bool
+    bumped: bool
+
+
+@dataclass
+class Scene:
+    """The pymunk objects of one world, always built in the same order (so, deterministically)."""
+
+    space: pymunk.Space
+    box: pymunk.Body
+    box_shape: pymunk.Poly
+    floor_pivot: pymunk.PivotJoint
+    floor_gear: pymunk.GearJoint
+    robots: tuple[pymunk.Body, ...]
+    robot_shapes: tuple[pymunk.Circle, ...]
+    controls: tuple[pymunk.Body, ...]
+    obstacle_shapes: tuple[pymunk.Poly, ...]
+
+
+def build_scene(resolved: ResolvedScenario) -> Scene:
+    """Build the space: walls, obstacles, the box with floor friction, robots with drives."""
+    s = resolved.scenario
+    space = pymunk.Space()  # no gravity: a top-down floor
+    _add_walls(space, s.world.size)
+    obstacles = tuple(_add_obstacle(space, o.center, o.size, math.radians(o.angle))
+                      for o in s.obstacles)
+    box, box_shape = _add_box(space, s.box.size, s.box.mass, resolved.box_pose)
+    pivot, gear = _add_floor_friction(space, box)
+    parts = [_add_robot(space, s.robots.radius, pose) for pose in resolved.robot_poses]
+    return Scene(space, box, box_shape, pivot, gear, tuple(p[0] for p in parts),
+                 tuple(p[1] for p in parts), tuple(p[2] for p in parts), obstacles)
+
+
+def _add_walls(space: pymunk.Space, size: tuple[float, float]) -> None:
+    w, h, r = size[0], size[1], WALL_RADIUS
+    ends = [((-r, -r), (-r, h + r)), ((w + r, -r), (w + r, h + r)),
+            ((-r, -r), (w + r, -r)), ((-r, h + r), (w + r, h + r))]
+    for a, b in ends:  # a segment's radius inflates it, so offset it to put its face on the edge
+        shape = pymunk.Segment(space.static_body, a, b, r)
+        shape.friction, shape.collision_type = SURFACE_FRICTION, _WALL
+        space.add(shape)
+
+
+def _rect_vertices(size: tuple[float, float], angle: float = 0.0) -> list[Vec2d]:
+    hw, hh = size[0] / 2.0, size[1] / 2.0
+    return [Vec2d(x, y).rotated(angle) for x, y in ((hw, hh), (-hw, hh), (-hw, -hh), (hw, -hh))]
+
+
+def _add_obstacle(space: pymunk.Space, center: tuple[float, float], size: tuple[float, float],
+                  angle: float) -> pymunk.Poly:
+    vertices = [Vec2d(*center) + v for v in _rect_vertices(size, angle)]
+    shape = pymunk.Poly(space.static_body, vertices)
+    shape.friction, shape.collision_type = SURFACE_FRICTION, _OBSTACLE
+    space.add(shape)
+    return shape
+
+
+def _add_box(space: pymunk.Space, size: tuple[float, float], mass: float,
+             pose: Pose) -> tuple[pymunk.Body, pymunk.Poly]:
+    body = pymunk.Body()
+    body.position, body.angle = (pose.x, pose.y), pose.theta
+    shape = pymunk.Poly(body, _rect_vertices(size))
+    shape.mass, shape.friction, shape.collision_type = mass, SURFACE_FRICTION, _BOX
+    space.add(body, shape)
+    return body, shape
+
+
+def _add_floor_friction(space: pymunk.Space,
+                        box: pymunk.Body) -> tuple[pymunk.PivotJoint, pymunk.GearJoint]:
+    pivot = pymunk.PivotJoint(space.static_body, box, (0, 0), (0, 0))
+    gear = pymunk.GearJoint(space.static_body, box, 0.0, 1.0)
+    for joint in (pivot, gear):
+        joint.max_bias = 0.0  # never pull the box back: only resist its motion, like friction
+    space.add(pivot, gear)
+    return pivot, gear
+
+
+def _add_robot(space: pymunk.Space, radius: float,
+               pose: Pose) -> tuple[pymunk.Body, pymunk.Circle, pymunk.Body]:
+    body = pymunk.Body()
+    body.position, body.angle = (pose.x, pose.y), pose.theta
+    shape = pymunk.Circle(body, radius)
+    shape.mass, shape.friction, shape.collision_type = ROBOT_MASS, SURFACE_FRICTION, _ROBOT
+    control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+    control.position, control.angle = body.position, body.angle
+    pivot = pymunk.PivotJoint(control, body, (0, 0), (0, 0))
+    pivot.max_bias, pivot.max_force = 0.0, DRIVE_FORCE  # velocity servo with limited traction
+    gear = pymunk.GearJoint(control, body, 0.0, 1.0)
+    gear.error_bias, gear.max_bias = 0.0, TURN_RATE  # turn to the set heading at TURN_RATE
+    gear.max_force = DRIVE_FORCE * radius  # the same traction, at the rim
+    space.add(body, shape, control, pivot, gear)
+    return body, shape, control
+
+
+def mean_footprint_radius(size: tuple[float, float]) -> float:
+    """Mean distance of a w x h rectangle's points from its centre (closed form).
+
+    Uniform floor pressure makes the friction torque of a box spinning in place ``mu m g`` times
+    this (about 19.4 for the 60 x 40 box).
+    """
+    a, b = size[0] / 2.0, size[1] / 2.0
+    d = math.hypot(a, b)
+    total = 2 * a * b * d + a**3 * math.log((b + d) / a) + b**3 * math.log((a + d) / b)
+    return total / (6.0 * a * b)
+
+
+@dataclass
+class _PushPlan:
+    """One robot's Push for the current tick, precomputed in the box frame."""
+
+    index: int
+    stand: Vec2d
+    contact: Vec2d
+    direction: Vec2d
+    force: float
+    applied: bool = False
+
+
+@dataclass
+class _TickLog:
+    """The last tick's Push plans and bumps, and the odometry noise of the tick after it."""
+
+    plans: dict[str, _PushPlan] = field(default_factory=dict)
+    bumped: set[str] = field(default_factory=set)
+    noise: np.ndarray[Any, np.dtype[np.float64]] | None = None  # drawn on the first sense()
+
+
+class World:
+    """The simulated arena: step it with commands, read ground truth and per-robot senses."""
+
+    def __init__(self, resolved: ResolvedScenario) -> None:
+        s = resolved.scenario
+        self._resolved, self._scenario = resolved, s
+        self._scene = build_scene(resolved)
+        self._ids = resolved.robot_ids
+        self._index = {rid: i for i, rid in enumerate(self._ids)}
+        self._shape_ids: dict[pymunk.Shape, str] = dict(
+            zip(self._scene.robot_shapes, self._ids, strict=True))
+        self._tick, self._goal = 0, resolved.goal.effective
+        self._pending = [e for e in resolved.events if isinstance(e, GoalEvent)]
+        self._log = _TickLog()
+        self._friction = s.box.friction * s.box.mass * GRAVITY
+        self._footprint = mean_footprint_radius(s.box.size)
+        self._spin_friction = self._friction * self._footprint
+        self._limits = (math.inf, math.inf)
+        for other in (_WALL, _OBSTACLE, _ROBOT):
+            self._scene.space.on_collision(_ROBOT, other, pre_solve=self._on_bump)
+
+    @property
+    def resolved(self) -> ResolvedScenario:
+        """The scenario this world was built from."""
+        return self._resolved
+
+    @property
+    def tick(self) -> int:
+        """Control ticks stepped so far."""
+        return self._tick
+
+    @property
+    def sim_time(self) -> float:
+        """Sim seconds so far (computed from the tick, so it never drifts)."""
+        return self._tick * self._scenario.physics.substeps * self._scenario.physics.dt
+
+    @property
+    def robot_ids(self) -> tuple[str, ...]:
+        """``robot-1`` ... ``robot-N``."""
+        return self._ids
+
+    def step(self, commands: Mapping[str, Drive | Push]) -> Snapshot:
+        """Advance one control tick; robots without a command hold still.
+
+        Goal events of the scenario that are due (``at <= sim_time``) take effect first.
+        """
+        if not self._index.keys() >= commands.keys():
+            unknown = sorted(set(commands) - set(self._index))
+            raise ValueError(f"unknown robot ids {unknown}; expected {list(self._ids)}")
+        self._apply_due_events()
+        self._log = _TickLog()
+        for rid in self._ids:
+            self._plan(rid, commands.get(rid))
+        self._substeps()
+        self._tick += 1
+        return self.snapshot()
+
+    def _substeps(self) -> None:
+        space, plans = self._scene.space, self._log.plans.values()
+        dt, n = self._scenario.physics.dt, self._scenario.physics.substeps
+        self._update_floor_friction()
+        # A box at rest that nobody pushes keeps its static friction for the whole tick: drives
+        # alone are too weak to slide it, so re-checking every substep would only cost time.
+        idle = not plans and self._limits == (self._friction, self._spin_friction)
+        for k in range(n):
+            if k and not idle:
+                self._update_floor_friction()
+            for plan in plans:
+                self._push_substep(plan)
+            space.step(dt)
+
+    def set_goal(self, x: float, y: float, theta: float | None = None) -> GoalTarget:
+        """Change the goal (theta in radians); it is clamped off the walls as in a scenario."""
+        s = self._scenario
+        target = effective_goal(Goal(x, y, theta), s.world.size, s.box.size)
+        self._goal = target.effective
+        return target
+
+    def is_complete(self) -> bool:
+        """Box centre within tolerance of the effective goal (and, if it has one, its angle)."""
+        box = self._scene.box
+        return self._complete(box.position, box.angle)
+
+    def snapshot(self) -> Snapshot:
+        """Ground truth now (the same values :meth:`step` returned, if nothing moved since)."""
+        box = self._scene.box
+        pos, vel, angle = box.position, box.velocity, box.angle
+        state = BoxState(pos.x, pos.y, _wrap(angle), vel.x, vel.y, box.angular_velocity)
+        robots = tuple([self._robot_state(i, rid) for i, rid in enumerate(self._ids)])
+        return Snapshot(self._tick, self.sim_time, state, robots, self._goal,
+                        self._complete(pos, angle))
+
+    def sense(self, robot_id: str) -> SenseReading:
+        """What ``robot_id``'s local sensors see now (pure: reading twice gives the same)."""
+        i, robots = self._index[robot_id], self._scenario.robots
+        body, box = self._scene.robots[i], self._scene.box
+        pos, vel = body.position, body.velocity
+        box_gap = self._scene.box_shape.point_query(pos).distance  # < 0 would be inside
+        seen = Pose(box.position.x, box.position.y, _wrap(box.angle))
+        return SenseReading(
+            robot=robot_id, tick=self._tick, sim_time=self.sim_time, pose=self._odometry(i),
+            vx=vel.x, vy=vel.y, box=seen if box_gap <= robots.sensor_range else None,
+            robots=self._sightings(i), walls=self._walls(pos), obstacles=self._obstacles(pos),
+            touching_box=box_gap <= robots.radius + TOUCH_TOLERANCE,
+            bumped=robot_id in self._log.bumped)
+
+    # -- stepping ---------------------------------------------------------------------------
+
+    def _apply_due_events(self) -> None:
+        while self._pending and self._pending[0].at <= self.sim_time + 1e-9:
+            self._goal = self._pending.pop(0).target.effective
+
+    def _plan(self, rid: str, command: Drive | Push | None) -> None:
+        i = self._index[rid]
+        if isinstance(command, Push):
+            self._log.plans[rid] = self._push_plan(i, command)
+            return
+        control = self._scene.controls[i]
+        if command is None or (command.vx == 0.0 and command.vy == 0.0):
+            control.velocity = (0.0, 0.0)  # hold still, keep the heading
+            return
+        vx, vy, limit = command.vx, command.vy, self._scenario.robots.max_speed
+        scale = min(1.0, limit / math.hypot(vx, vy))
+        control.velocity = (vx * scale, vy * scale)
+        _face(control, self._scene.robots[i], math.atan2(vy, vx))
+
+    def _push_plan(self, i: int, push: Push) -> _PushPlan:
+        size, robots = self._scenario.box.size, self._scenario.robots
+        stand = robot_positions(push.beta, size, robots.radius)
+        points, _ = perimeter_point(push.beta, size)
+        ok = bool(feasible(push.beta, push.theta, size))
+        force = min(max(push.force, 0.0), robots.max_force) if ok else 0.0
+        return _PushPlan(i, Vec2d(*stand.tolist()), Vec2d(*points.tolist()),
+                         Vec2d(math.cos(push.theta), math.sin(push.theta)), force)
+
+    def _push_substep(self, plan: _PushPlan) -> None:
+        box, max_speed = self._scene.box, self._scenario.robots.max_speed
+        robot, control = self._scene.robots[plan.index], self._scene.controls[plan.index]
+        stand = box.local_to_world(plan.stand)
+        offset = stand - robot.position
+        if offset.length > CONTACT_TOLERANCE:
+            control.velocity = (0.0, 0.0)  # not at its standing point: no force, hold still
+            return
+        direction = plan.direction.rotated(box.angle)
+        if plan.force > 0.0:
+            point = box.local_to_world(plan.contact)
+            gain = 1.0 - box.velocity_at_world_point(point).dot(direction) / max_speed
+            if gain > 0.0:  # the motor's force-speed line: no force at or beyond max_speed
+                box.apply_force_at_world_point(direction * (plan.force * min(gain, 1.0)), point)
+                plan.applied = True
+        velocity = box.velocity_at_world_point(stand) + offset / TRACK_TIME
+        control.velocity = _clip(velocity, max_speed)
+        _face(control, robot, direction.angle)
+
+    def _update_floor_friction(self) -> None:
+        # Ellipsoidal limit surface: the friction wrench is split between sliding and spinning
+        # in proportion to F|v| and T|w|. Below a creep speed the box is at rest and both resist
+        # fully (static friction) -- else a velocity of 1e-17 would already free its rotation.
+        box, f, t = self._scene.box, self._friction, self._spin_friction
+        v, w = box.velocity.length, abs(box.angular_velocity)
+        if v < CREEP_SPEED and w * self._footprint < CREEP_SPEED:
+            limits = (f, t)
+        else:
+            a, b = f * v, t * w
+            n = math.hypot(a, b)
+            limits = (f * a / n, t * b / n)
+        if limits != self._limits:  # setting a pymunk property costs more than comparing
+            self._limits = limits
+            self._scene.floor_pivot.max_force, self._scene.floor_gear.max_force = limits
+
+    def _on_bump(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        for shape in arbiter.shapes:
+            rid = self._shape_ids.get(shape)
+            if rid is not None:
+                self._log.bumped.add(rid)
+
+    # -- reading ----------------------------------------------------------------------------
+
+    def _complete(self, pos: Vec2d, angle: float) -> bool:
+        goal, g = self._goal, self._scenario.goal
+        if math.hypot(pos.x - goal.x, pos.y - goal.y) > g.tolerance:
+            return False
+        if goal.theta is None:
+            return True
+        # The box is symmetric under a half turn, so compare orientations modulo pi.
+        diff = (angle - goal.theta + math.pi / 2) % math.pi - math.pi / 2
+        return abs(diff) <= math.radians(g.angle_tolerance)
+
+    def _robot_state(self, i: int, rid: str) -> RobotState:
+        body, plan = self._scene.robots[i], self._log.plans.get(rid)
+        pos, vel = body.position, body.velocity
+        in_contact = plan is not None and (self._scene.box.local_to_world(plan.stand)
+                                           - pos).length <= CONTACT_TOLERANCE
+        return RobotState(rid, pos.x, pos.y, _wrap(body.angle), vel.x, vel.y, in_contact,
+                          plan is not None and plan.applied)
+
+    def _odometry(self, i: int) -> Pose:
+        # One generator per (seed, tick), drawn for all robots on the first sense() of a tick:
+        # the noise never depends on how often anyone called sense(), so reading cannot change
+        # a run, and one draw per tick keeps sense() cheap.
+        if self._log.noise is None:
+            rng = np.random.default_rng((self._scenario.seed, _ODOMETRY_STREAM, self._tick))
+            self._log.noise = rng.normal(size=(len(self._ids), 3))
+        nx, ny, nt = (float(v) for v in self._log.noise[i])
+        body = self._scene.robots[i]
+        pos = body.position
+        theta = _wrap(body.angle + ODOMETRY_SIGMA_THETA * nt)
+        return Pose(pos.x + ODOMETRY_SIGMA_XY * nx, pos.y + ODOMETRY_SIGMA_XY * ny, theta)
+
+    def _sightings(self, i: int) -> tuple[RobotSighting, ...]:
+        me, r = self._scene.robots[i].position, self._scenario.robots.radius
+        out = []
+        for j, other in enumerate(self._scene.robots):
+            gap = (other.position - me).length - r
+            if j != i and gap <= self._scenario.robots.sensor_range:
+                out.append(RobotSighting(self._ids[j], other.position.x, other.position.y, gap))
+        return tuple(out)
+
+    def _walls(self, pos: Vec2d) -> tuple[WallReading, ...]:
+        w, h = self._scenario.world.size
+        gaps = (pos.x, w - pos.x, pos.y, h - pos.y)
+        reach = self._scenario.robots.sensor_range
+        return tuple(WallReading(n, d) for n, d in zip(_WALLS, gaps, strict=True) if d <= reach)
+
+    def _obstacles(self, pos: Vec2d) -> tuple[ObstacleReading, ...]:
+        out = []
+        for k, (cfg, shape) in enumerate(zip(self._scenario.obstacles,
+                                             self._scene.obstacle_shapes, strict=True)):
+            gap = shape.point_query(pos).distance
+            if gap <= self._scenario.robots.sensor_range:
+                out.append(ObstacleReading(k, *cfg.center, *cfg.size, math.radians(cfg.angle),
+                                           gap))
+        return tuple(out)
+
+
+def _clip(v: Vec2d, limit: float) -> Vec2d:
+    speed = v.length
+    return v if speed <= limit else v * (limit / speed)
+
+
+def _wrap(angle: float) -> float:
+    # pymunk's angles wind up without bound; report them in [-pi, pi].
+    return math.remainder(angle, 2.0 * math.pi)
+
+
+def _face(control: pymunk.Body, robot: pymunk.Body, heading: float) -> None:
+    # Set the target relative to the current angle so the gear never turns the long way round.
+    control.angle = robot.angle + _wrap(heading - robot.angle)
