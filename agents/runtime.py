@@ -73,6 +73,10 @@ class Agent:
             raise RuntimeError("the bus exists only once the agent has started")
         return self._bus
 
+    def attach(self, bus: Bus) -> None:
+        """Use ``bus`` (e.g. over a MemoryTransport, for unit tests) instead of the runtime's."""
+        self._bus = bus
+
     async def setup(self) -> None:
         """Declare subscriptions, load state. Runs before the liveliness token exists."""
 

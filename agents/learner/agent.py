@@ -13,9 +13,11 @@ made for that (term, round); the leader's own reward (toward the final goal) sta
 
 from __future__ import annotations
 
+import asyncio
 import logging
 from collections import OrderedDict
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 from agents.learner import knowledge, qlearning
@@ -101,7 +103,9 @@ class LearnerAgent(Agent):
         default_kb = (options.out or Path("runs") / options.run).with_suffix(".knowledge.json")
         self.kb_path = Path(options.params.get("knowledge", str(default_kb)))
         self.kb = knowledge.load(self.kb_path, self.params)
-        self._decisions: OrderedDict[tuple[int, int], Decision] = OrderedDict()
+        self._decisions: OrderedDict[tuple[int, int], tuple[TaskState, Decision]] = OrderedDict()
+        #: Set after every experience learned (tests and tools wait on it).
+        self.learned_one = asyncio.Event()
         self.answered = 0
         self.learned = 0
 
@@ -118,34 +122,34 @@ class LearnerAgent(Agent):
         self.bus.sim_time = req.header.sim_time
         state = task_state(req, self.scenario)
         decision = decide(state, self.kb, self.params, self.options.seed)
-        self._decisions[(req.term, req.round)] = decision
+        self._decisions[(req.term, req.round)] = (state, decision)
         while len(self._decisions) > REMEMBERED_DECISIONS:
             self._decisions.popitem(last=False)
         self.bus.publish(t.ADVICE, advice_message(decision))
         self.answered += 1
 
     def _on_experience(self, exp: m.Experience) -> None:
-        decision = self._decisions.get((exp.term, exp.round))
-        if decision is None or exp.source == "leader":
+        remembered = self._decisions.get((exp.term, exp.round))
+        if remembered is None or exp.source == "leader":
             return  # not our advice (a fallback round, or from before a restart)
-        experience = self._experience(exp, decision)
+        experience = self._experience(exp, *remembered)
         self.kb = learn(self.kb, experience, self.params)
         knowledge.save(self.kb, self.kb_path)
         self.learned += 1
+        self.learned_one.set()
 
-    def _experience(self, exp: m.Experience, decision: Decision) -> Experience:
+    def _experience(self, exp: m.Experience, state: TaskState,
+                    decision: Decision) -> Experience:
         s = self.scenario
         target = decision.subgoal
         before = (exp.box_before.x, exp.box_before.y, exp.box_before.theta)
         after = (exp.box_after.x, exp.box_after.y, exp.box_after.theta)
         d0 = ((before[0] - target[0]) ** 2 + (before[1] - target[1]) ** 2) ** 0.5
         d1 = ((after[0] - target[0]) ** 2 + (after[1] - target[1]) ** 2) ** 0.5
-        next_state = TaskState(
-            box=after, box_size=(s.box.size[0], s.box.size[1]),
-            goal=(exp.goal.x, exp.goal.y), robots=tuple(a.robot for a in exp.assignments)
-            or ("a", "b"), robot_radius=s.robots.radius, max_force=s.robots.max_force,
-            arena=(s.world.size[0], s.world.size[1]),
-        )
+        # The next state is the request's situation with the box where it went (same obstacles,
+        # same goal unless it changed), so its bin is taken against the planner's next subgoal.
+        next_state = replace(state, box=after, goal=(exp.goal.x, exp.goal.y),
+                             goal_theta=exp.goal.theta)
         reached = ((after[0] - exp.goal.x) ** 2 + (after[1] - exp.goal.y) ** 2) ** 0.5 \
             <= s.goal.tolerance
         pushes = [(a.theta, a.beta, a.force) for a in exp.assignments]

@@ -1,0 +1,114 @@
+"""The arbitrator of §IV.C: a probabilistic choice between the GA and the RL proposal.
+
+Each source gets a value on the scale of one round's reward (arena units):
+
+* **GA**: the dynamic model's predicted reward of its proposal.
+* **RL**: its Q value brought to one round's scale, ``(1 - gamma)·Q`` (Q is a discounted return:
+  a steady reward r gives Q = r/(1 - gamma)), trusted by visit count: with ``n`` visits the
+  weight is ``n/(n + visit_prior)`` and the rest is the model's prediction of the RL proposal.
+
+Then each value is blended with the source's own record, the running mean of the rewards realised
+when it was chosen, weighted ``count/(count + record_prior)``. So predictions rule at first and
+results rule later. The probabilities are a two-way softmax at a temperature proportional to the
+running mean |reward| (so the arbitrator is scale-free), clipped to [p_min, 1 - p_min] so that both
+keep being tried. The choice is sampled with the decision's seeded rng; every input is returned.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+
+from agents.learner.params import ArbiterParams
+
+__all__ = ["ArbiterInputs", "ArbiterStats", "Arbitration", "Source", "SourceStats", "arbitrate"]
+
+Source = Literal["ga", "rl"]
+
+
+@dataclass(frozen=True)
+class SourceStats:
+    """Rewards realised in the rounds where one source was chosen."""
+
+    count: int = 0
+    mean: float = 0.0
+
+    def updated(self, r: float, rate: float) -> SourceStats:
+        """Running mean: exact for the first 1/rate rounds, then exponential (follows change)."""
+        n = self.count + 1
+        return SourceStats(n, self.mean + (r - self.mean) * max(1.0 / n, rate))
+
+
+@dataclass(frozen=True)
+class ArbiterStats:
+    """The arbitrator's memory: each source's record and the overall reward scale."""
+
+    ga: SourceStats = SourceStats()
+    rl: SourceStats = SourceStats()
+    scale: SourceStats = SourceStats()  #: running mean of |reward| over all rounds
+
+    def updated(self, chosen: Source, r: float, params: ArbiterParams) -> ArbiterStats:
+        """After a round: the chosen source's record and the scale take the realised reward."""
+        rate = params.stats_rate
+        scale = self.scale.updated(abs(r), rate)
+        if chosen == "ga":
+            return ArbiterStats(self.ga.updated(r, rate), self.rl, scale)
+        return ArbiterStats(self.ga, self.rl.updated(r, rate), scale)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> ArbiterStats:
+        """Inverse of ``to_jsonable``."""
+        def one(d: Mapping[str, Any]) -> SourceStats:
+            mean = float(d["mean"])
+            if not math.isfinite(mean) or int(d["count"]) < 0:
+                raise ValueError("a source's count must be >= 0 and its mean finite")
+            return SourceStats(int(d["count"]), mean)
+        return cls(one(data["ga"]), one(data["rl"]), one(data["scale"]))
+
+
+@dataclass(frozen=True)
+class ArbiterInputs:
+    """Everything the choice depended on, so a log shows why."""
+
+    ga_predicted: float  #: model-predicted reward of the GA proposal
+    rl_predicted: float  #: model-predicted reward of the RL proposal
+    rl_q: float  #: Q(s, a) of the RL proposal
+    rl_visits: int  #: how often (s, a) was learned from
+    discount: float  #: gamma, to bring Q to one round's scale
+    stats: ArbiterStats  #: the records at decision time
+
+
+@dataclass(frozen=True)
+class Arbitration:
+    """The arbitrator's output."""
+
+    p_ga: float
+    p_rl: float
+    choice: Source
+    ga_value: float  #: the GA's value after blending (reward units)
+    rl_value: float  #: the RL's value after blending
+    inputs: ArbiterInputs
+
+
+def arbitrate(inputs: ArbiterInputs, params: ArbiterParams, rng: np.random.Generator
+              ) -> Arbitration:
+    """Weigh the two proposals and sample one (one uniform draw from ``rng``)."""
+    trust = inputs.rl_visits / (inputs.rl_visits + params.visit_prior)
+    rl_estimate = trust * (1.0 - inputs.discount) * inputs.rl_q + (1 - trust) * inputs.rl_predicted
+    ga_value = _with_record(inputs.ga_predicted, inputs.stats.ga, params.record_prior)
+    rl_value = _with_record(rl_estimate, inputs.stats.rl, params.record_prior)
+    temperature = params.temperature * max(inputs.stats.scale.mean, params.scale_floor)
+    z = max(-50.0, min(50.0, (ga_value - rl_value) / temperature))  # exp() must not overflow
+    p_ga = min(max(1.0 / (1.0 + math.exp(-z)), params.p_min), 1.0 - params.p_min)
+    choice: Source = "ga" if float(rng.random()) < p_ga else "rl"
+    return Arbitration(p_ga, 1.0 - p_ga, choice, ga_value, rl_value, inputs)
+
+
+def _with_record(estimate: float, record: SourceStats, prior: float) -> float:
+    """Blend an estimate with realised results: the record's weight grows with its count."""
+    w = record.count / (record.count + prior)
+    return w * record.mean + (1.0 - w) * estimate

@@ -1,0 +1,160 @@
+"""The learner's knowledge base and its persistence (one JSON file).
+
+Holds the Q-table and visit counts, the dynamic model, the arbitrator's records, and metadata
+(format version, table shape, rounds learned). The object is immutable: learning returns a new
+one, so a half-applied update can never be saved.
+
+``load`` treats a missing file as "start fresh" and **everything else that is wrong as an error**
+(:class:`KnowledgeError`, naming the file and the problem): a corrupt or truncated file, a wrong
+version, a table whose shape differs from the parameters. Silently starting over would throw
+away what the team learned. ``save`` is atomic: a temporary file in the same directory, flushed
+and fsynced, then ``os.replace`` (and the directory fsynced), so a crash leaves the old file or
+the new one, never half of either.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from agents.learner.arbitrator import ArbiterStats
+from agents.learner.dynamics import DynamicModel
+from agents.learner.params import LearnerParams, to_jsonable
+
+__all__ = ["FORMAT_VERSION", "KnowledgeBase", "KnowledgeError", "load", "save"]
+
+#: Bump when the file layout changes; older files are then refused by name, not misread.
+FORMAT_VERSION = 1
+
+
+class KnowledgeError(ValueError):
+    """A knowledge-base file exists but cannot be used; the message names the file and why."""
+
+
+@dataclass(frozen=True, eq=False)
+class KnowledgeBase:
+    """What the learner knows. Arrays are read-only; :func:`decide.learn` returns a new base."""
+
+    q: NDArray[np.float64]  #: (n_bins, n_actions) Q values
+    visits: NDArray[np.int64]  #: (n_bins, n_actions) updates applied to each entry
+    dynamics: DynamicModel
+    arbiter: ArbiterStats
+    rounds: int = 0  #: experiences learned from
+    version: int = FORMAT_VERSION
+
+    def __post_init__(self) -> None:
+        if self.q.ndim != 2 or self.q.shape != self.visits.shape:
+            raise ValueError(f"q {self.q.shape} and visits {self.visits.shape} must be equal 2-D")
+        self.q.setflags(write=False)
+        self.visits.setflags(write=False)
+
+    @classmethod
+    def fresh(cls, params: LearnerParams | None = None) -> KnowledgeBase:
+        """An empty base: Q = 0 (as §IV.A says), no visits, the dynamic model's prior."""
+        p = params or LearnerParams()
+        shape = (p.q.n_bins, p.q.n_actions)
+        return cls(np.zeros(shape), np.zeros(shape, dtype=np.int64),
+                   DynamicModel.prior(p.dynamics), ArbiterStats())
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(n_bins, n_actions)."""
+        return self.q.shape[0], self.q.shape[1]
+
+    def check(self, params: LearnerParams, source: str = "knowledge base") -> None:
+        """Raise :class:`KnowledgeError` unless the table shape matches ``params``."""
+        want = (params.q.n_bins, params.q.n_actions)
+        if self.shape != want:
+            raise KnowledgeError(f"{source}: Q-table is {self.shape[0]} bins x {self.shape[1]} "
+                                 f"actions but the parameters want {want[0]} x {want[1]}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-able data (the file's content)."""
+        return {"version": self.version, "n_bins": self.shape[0], "n_actions": self.shape[1],
+                "rounds": self.rounds, "q": self.q.tolist(), "visits": self.visits.tolist(),
+                "dynamics": to_jsonable(self.dynamics), "arbiter": to_jsonable(self.arbiter)}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], source: str = "knowledge base") -> KnowledgeBase:
+        """Validate and build; any problem is a :class:`KnowledgeError` naming ``source``."""
+        if data.get("version") != FORMAT_VERSION:
+            raise KnowledgeError(f"{source}: format version {data.get('version')!r}, "
+                                 f"this learner reads version {FORMAT_VERSION}")
+        try:
+            q = np.array(data["q"], dtype=np.float64)
+            visits = np.array(data["visits"], dtype=np.int64)
+            shape = (int(data["n_bins"]), int(data["n_actions"]))
+            if q.shape != shape or visits.shape != shape:
+                raise ValueError(f"q {q.shape} / visits {visits.shape}, header says {shape}")
+            if not np.isfinite(q).all() or (visits < 0).any():
+                raise ValueError("non-finite Q value or negative visit count")
+            kb = cls(q, visits, DynamicModel.from_dict(data["dynamics"]),
+                     ArbiterStats.from_dict(data["arbiter"]), int(data["rounds"]))
+        except (KeyError, TypeError, ValueError) as exc:
+            what = f"missing key {exc}" if isinstance(exc, KeyError) else str(exc)
+            raise KnowledgeError(f"{source}: malformed knowledge base: {what}") from exc
+        return kb
+
+
+def load(path: str | os.PathLike[str], params: LearnerParams | None = None) -> KnowledgeBase:
+    """Read a knowledge base; a missing file gives a fresh one, any other problem raises."""
+    p = Path(path)
+    if not p.exists():
+        return KnowledgeBase.fresh(params)
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"),
+                          parse_constant=_refuse_constant)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, ValueError) as exc:
+        raise KnowledgeError(f"{p}: cannot read knowledge base: {exc}") from exc
+    if not isinstance(data, dict):
+        raise KnowledgeError(f"{p}: expected a JSON object, found {type(data).__name__}")
+    kb = KnowledgeBase.from_dict(data, source=str(p))
+    if params is not None:
+        kb.check(params, source=str(p))
+    return kb
+
+
+def save(kb: KnowledgeBase, path: str | os.PathLike[str]) -> None:
+    """Write atomically: temp file in the same directory, fsync, ``os.replace``, fsync the dir."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(kb.to_dict(), allow_nan=False)  # fails before touching the disk
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, p)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    _fsync_dir(p.parent)
+
+
+def _fsync_dir(directory: Path) -> None:
+    """Make the rename itself durable (POSIX); not possible everywhere, so best effort."""
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _refuse_constant(name: str) -> float:
+    """JSON's NaN/Infinity extensions are not valid knowledge: refuse them while parsing."""
+    raise ValueError(f"non-finite number {name} in JSON")
+

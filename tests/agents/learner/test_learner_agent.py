@@ -1,0 +1,64 @@
+"""The learner agent over an in-memory bus: requests get deterministic advice, experience is
+learned and persisted atomically, a restarted learner keeps what it learned."""
+
+from __future__ import annotations
+
+import asyncio
+from pathlib import Path
+
+from agents.learner import knowledge
+from agents.learner.agent import LearnerAgent
+from agents.runtime import AgentOptions
+from protocol import messages as m
+from protocol import topics as t
+from protocol.bus import Bus
+from protocol.transport import MemoryNetwork
+
+REQUEST = m.StrategyRequest(
+    term=1, round=1, leader="robot-1", robots=["robot-1", "robot-2", "robot-3"],
+    box=m.Pose(x=200.0, y=200.0, theta=0.3), goal=m.GoalPose(x=320.0, y=90.0),
+)
+
+
+async def ask(kb_path: Path, request: m.StrategyRequest, seed: int = 7,
+              experience: m.Experience | None = None) -> tuple[m.Advice, LearnerAgent]:
+    net = MemoryNetwork()
+    options = AgentOptions(kind="learner", id="learner", run="unit", seed=seed,
+                           params={"knowledge": str(kb_path)})
+    agent = LearnerAgent(options)
+    agent.attach(Bus(net.transport(), "unit", "learner"))
+    await agent.setup()
+    leader = Bus(net.transport(), "unit", "robot-1")
+    got: asyncio.Queue[m.Advice] = asyncio.Queue()
+    leader.subscribe(t.ADVICE, got.put_nowait)
+    leader.publish(t.STRATEGY_REQUEST, request)
+    advice = await asyncio.wait_for(got.get(), 30)
+    if experience is not None:
+        leader.publish(t.EXPERIENCE, experience)
+        await asyncio.wait_for(agent.learned_one.wait(), 30)
+    leader.close()
+    agent.bus.close()
+    return advice, agent
+
+
+def test_same_request_same_seed_same_advice(tmp_path: Path) -> None:
+    a, _ = asyncio.run(ask(tmp_path / "a.json", REQUEST))
+    b, _ = asyncio.run(ask(tmp_path / "b.json", REQUEST))
+    assert a.model_dump(exclude={"header"}) == b.model_dump(exclude={"header"})
+    assert abs(a.p_ga + a.p_rl - 1.0) < 1e-9
+    assert {x.robot for x in a.assignments} == set(REQUEST.robots)
+    assert a.choice in ("ga", "rl") and a.ga.generations > 0
+
+
+def test_experience_is_learned_and_survives_a_restart(tmp_path: Path) -> None:
+    path = tmp_path / "kb.json"
+    advice, _ = asyncio.run(ask(path, REQUEST))
+    experience = m.Experience(
+        term=1, round=1, source=advice.choice, state=advice.state, assignments=advice.assignments,
+        reward=12.0, next_state=advice.state, box_before=REQUEST.box,
+        box_after=m.Pose(x=210.0, y=192.0, theta=0.3), goal=REQUEST.goal, duration=1.0)
+    _, agent = asyncio.run(ask(path, REQUEST, experience=experience))
+    assert agent.learned == 1
+    restored = knowledge.load(path)
+    assert restored.rounds == 1 and restored.visits.sum() == 1
+    assert restored.q.any(), "the Q-table did not move after a rewarded round"

@@ -1,0 +1,89 @@
+"""The arbitrator: proper probabilities, the p_min floor, and learning from realised rewards."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from agents.learner.arbitrator import (
+    ArbiterInputs,
+    ArbiterStats,
+    SourceStats,
+    arbitrate,
+)
+from agents.learner.params import ArbiterParams
+
+PARAMS = ArbiterParams()
+
+
+def inputs(ga: float = 1.0, rl: float = 1.0, q: float = 0.0, visits: int = 0,
+           stats: ArbiterStats | None = None) -> ArbiterInputs:
+    return ArbiterInputs(ga, rl, q, visits, 0.9, stats or ArbiterStats())
+
+
+def p_ga(i: ArbiterInputs, params: ArbiterParams = PARAMS) -> float:
+    return arbitrate(i, params, np.random.default_rng(0)).p_ga
+
+
+def test_probabilities_sum_to_one_and_respect_p_min() -> None:
+    rng = np.random.default_rng(1)
+    for _ in range(500):
+        stats = ArbiterStats(SourceStats(int(rng.integers(0, 50)), float(rng.normal(0, 100))),
+                             SourceStats(int(rng.integers(0, 50)), float(rng.normal(0, 100))),
+                             SourceStats(int(rng.integers(0, 50)), float(abs(rng.normal(0, 9)))))
+        ga, rl, q = rng.normal(0, 1e3, 3).tolist()
+        i = inputs(ga, rl, q, int(rng.integers(0, 100)), stats)
+        a = arbitrate(i, PARAMS, rng)
+        assert a.p_ga + a.p_rl == pytest.approx(1.0)
+        assert PARAMS.p_min <= a.p_ga <= 1 - PARAMS.p_min
+        assert a.choice in ("ga", "rl") and a.inputs == i
+
+
+def test_extreme_inputs_hit_the_floor_not_zero() -> None:
+    assert p_ga(inputs(ga=1e9, rl=-1e9)) == pytest.approx(1 - PARAMS.p_min)
+    assert p_ga(inputs(ga=-1e9, rl=1e9)) == pytest.approx(PARAMS.p_min)
+    assert p_ga(inputs(ga=3.0, rl=3.0)) == pytest.approx(0.5)
+
+
+def test_better_prediction_gets_more_probability() -> None:
+    assert p_ga(inputs(ga=2.0, rl=1.0)) > 0.5 > p_ga(inputs(ga=1.0, rl=2.0))
+
+
+def test_shifts_toward_the_source_with_better_realised_rewards() -> None:
+    stats = ArbiterStats()
+    before = p_ga(inputs(stats=stats))
+    for _ in range(30):
+        stats = stats.updated("ga", 5.0, PARAMS).updated("rl", -1.0, PARAMS)
+    assert p_ga(inputs(stats=stats)) > before + 0.2
+    flipped = ArbiterStats()
+    for _ in range(30):
+        flipped = flipped.updated("ga", -1.0, PARAMS).updated("rl", 5.0, PARAMS)
+    assert p_ga(inputs(stats=flipped)) < before - 0.2
+
+
+def test_q_counts_only_once_it_has_visits() -> None:
+    unvisited = p_ga(inputs(ga=1.0, rl=1.0, q=100.0, visits=0))
+    trusted = p_ga(inputs(ga=1.0, rl=1.0, q=100.0, visits=200))
+    assert unvisited == pytest.approx(0.5) and trusted < 0.5
+
+
+def test_choice_is_sampled_with_p_ga() -> None:
+    i = inputs(ga=1.3, rl=1.0)
+    p = p_ga(i)
+    rng = np.random.default_rng(7)
+    share = np.mean([arbitrate(i, PARAMS, rng).choice == "ga" for _ in range(20_000)])
+    assert share == pytest.approx(p, abs=0.015)
+
+
+def test_stats_running_means() -> None:
+    s = SourceStats()
+    for r in (1.0, 2.0, 3.0):
+        s = s.updated(r, 0.1)
+    assert s == SourceStats(3, 2.0)  # exact mean while 1/n > rate
+    fast = dataclasses.replace(PARAMS, stats_rate=1.0)
+    st = ArbiterStats().updated("ga", 4.0, fast).updated("ga", -2.0, fast)
+    assert st.ga == SourceStats(2, -2.0) and st.rl == SourceStats() and st.scale.mean == 2.0
+    assert ArbiterStats.from_dict({"ga": {"count": 2, "mean": -2.0}, "rl": {"count": 0, "mean": 0},
+                                   "scale": {"count": 2, "mean": 2.0}}) == st

@@ -1,0 +1,93 @@
+"""Q-learning: binning, the strategy catalogue, eq. 1, exploration, the reward's sign."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from agents.learner import qlearning as ql
+from agents.learner.params import GAParams, QParams
+from world.geometry import DEFAULT_PUSH_CONE, feasible, robot_positions
+
+PARAMS = QParams()
+
+
+def test_alpha_is_the_goal_angle_in_the_box_frame() -> None:
+    assert ql.alpha_of((0.0, 0.0, 0.0), (5.0, 0.0)) == pytest.approx(0.0)
+    assert ql.alpha_of((0.0, 0.0, 0.0), (0.0, 5.0)) == pytest.approx(math.pi / 2)
+    # box turned +90°: a goal to the world's +x lies along the box's -y
+    assert ql.alpha_of((1.0, 1.0, math.pi / 2), (6.0, 1.0)) == pytest.approx(-math.pi / 2)
+    assert -math.pi <= ql.alpha_of((0.0, 0.0, 0.0), (-5.0, 0.0)) < math.pi
+
+
+def test_bins_are_centred_on_the_headings() -> None:
+    width = 2 * math.pi / 16
+    assert ql.state_bin(0.0, 16) == 0
+    assert ql.state_bin(-0.49 * width, 16) == 0 and ql.state_bin(0.49 * width, 16) == 0
+    assert ql.state_bin(0.51 * width, 16) == 1 and ql.state_bin(-0.51 * width, 16) == 15
+    assert ql.state_bin(math.pi, 16) == 8 and ql.state_bin(-math.pi, 16) == 8
+    assert {ql.state_bin(a, 16) for a in np.linspace(-math.pi, math.pi, 1000)} == set(range(16))
+
+
+def test_eta_one_is_eq1() -> None:
+    q = np.random.default_rng(0).normal(size=(4, 3))
+    visits = np.zeros((4, 3), dtype=np.int64)
+    p = dataclasses.replace(PARAMS, learning_rate=1.0, discount=0.8)
+    q2, v2 = ql.update(q, visits, 1, 2, 3.5, 3, False, p)
+    assert q2[1, 2] == pytest.approx(3.5 + 0.8 * q[3].max())
+    assert v2[1, 2] == 1 and v2.sum() == 1
+    mask = np.ones_like(q, dtype=bool)
+    mask[1, 2] = False
+    assert np.array_equal(q2[mask], q[mask])
+    assert visits.sum() == 0  # inputs untouched
+
+
+def test_eta_below_one_blends_and_done_does_not_bootstrap() -> None:
+    q = np.full((2, 2), 10.0)
+    p = dataclasses.replace(PARAMS, learning_rate=0.25, discount=0.5)
+    q2, _ = ql.update(q, np.zeros((2, 2), dtype=np.int64), 0, 0, 2.0, 1, False, p)
+    assert q2[0, 0] == pytest.approx(0.75 * 10.0 + 0.25 * (2.0 + 0.5 * 10.0))
+    q3, _ = ql.update(q, np.zeros((2, 2), dtype=np.int64), 0, 0, 2.0, 1, True, p)
+    assert q3[0, 0] == pytest.approx(0.75 * 10.0 + 0.25 * 2.0)
+
+
+def test_reward_is_positive_when_the_box_approaches() -> None:
+    assert ql.reward(10.0, 7.0) == pytest.approx(3.0)
+    assert ql.reward(7.0, 10.0) < 0
+    # orientation: shrinking the error is rewarded, angles are wrapped first
+    assert ql.reward(5.0, 5.0, 0.5, 0.1, weight=10.0) == pytest.approx(4.0)
+    assert ql.reward(5.0, 5.0, 0.1, 0.5, weight=10.0) < 0
+    assert ql.reward(5.0, 5.0, 2 * math.pi + 0.2, 0.1, weight=1.0) == pytest.approx(0.1)
+    assert ql.reward(5.0, 4.0, None, 0.3) == pytest.approx(1.0)
+
+
+def test_choose_is_greedy_with_seeded_tie_breaks_and_explores() -> None:
+    row = np.array([0.0, 3.0, 1.0, 3.0])
+    picks = {ql.choose(row, 0.0, np.random.default_rng(s))[0] for s in range(50)}
+    assert picks == {1, 3}
+    assert ql.choose(row, 0.0, np.random.default_rng(4)) == ql.choose(row, 0.0,
+                                                                      np.random.default_rng(4))
+    explored = [ql.choose(row, 1.0, np.random.default_rng(s)) for s in range(400)]
+    assert all(e for _, e in explored)
+    assert np.bincount([a for a, _ in explored], minlength=4).min() > 60
+
+
+@pytest.mark.parametrize(("size", "radius", "n"),
+                         [((60.0, 40.0), 10.0, 3), ((60.0, 40.0), 10.0, 2), ((40.0, 40.0), 4.0, 4),
+                          ((100.0, 30.0), 6.0, 5)])
+def test_catalogue_formations_are_feasible_separate_and_on_heading(
+        size: tuple[float, float], radius: float, n: int) -> None:
+    cat = ql.catalogue(size, radius, n, DEFAULT_PUSH_CONE, 16, GAParams())
+    assert cat.theta.shape == (16, n) and cat.beta.shape == (16, n)
+    assert feasible(cat.beta, cat.theta, size, DEFAULT_PUSH_CONE).all()
+    for a in range(16):
+        stand = robot_positions(cat.beta[a], size, radius)
+        gaps = [np.linalg.norm(stand[i] - stand[j]) for i in range(n) for j in range(i)]
+        assert min(gaps) >= 2 * radius - 1e-9
+        fx, fy, _ = cat.wrench[a]
+        off = abs(math.remainder(math.atan2(fy, fx) - cat.heading[a], 2 * math.pi))
+        assert off <= math.pi / 16  # within half a heading step
+    assert ql.nearest_action(float(cat.heading[5]) + 0.1, 16) == 5
