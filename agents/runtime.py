@@ -112,6 +112,37 @@ async def _heartbeat(agent: Agent, bus: Bus) -> None:
         await asyncio.sleep(HEARTBEAT_PERIOD_S)
 
 
+def _fail(failure: asyncio.Future[BaseException], exc: BaseException) -> None:
+    """Report the first failure of a background part of the agent (a handler, the heartbeat)."""
+    if not failure.done():
+        failure.set_result(exc)
+
+
+def _start_heartbeat(agent: Agent, failure: asyncio.Future[BaseException]) -> asyncio.Task[None]:
+    task = asyncio.create_task(_heartbeat(agent, agent.bus), name="heartbeat")
+
+    def done(task: asyncio.Task[None]) -> None:
+        # A heartbeat that died silently would make a healthy agent look hung: fail instead.
+        if not task.cancelled() and (exc := task.exception()) is not None:
+            _fail(failure, exc)
+
+    task.add_done_callback(done)
+    return task
+
+
+async def _open(config: TransportConfig) -> ZenohTransport:
+    """Open the zenoh session off the loop; if cancelled meanwhile, close it once it opens."""
+    opening = asyncio.ensure_future(asyncio.to_thread(ZenohTransport, config))
+    try:
+        return await asyncio.shield(opening)
+    except asyncio.CancelledError:
+        # The thread cannot be stopped, and a session left open can hang the process at exit
+        # (zenoh-python #434): wait for it (a connect fails or succeeds quickly) and close it.
+        with contextlib.suppress(Exception):
+            (await opening).close()
+        raise
+
+
 async def _live(agent: Agent, failure: asyncio.Future[BaseException]) -> int:
     """Run one agent to completion; the return value is the process exit code."""
     loop = asyncio.get_running_loop()
@@ -121,6 +152,9 @@ async def _live(agent: Agent, failure: asyncio.Future[BaseException]) -> int:
 
     def on_signal() -> None:
         nonlocal signalled
+        if signalled:  # a second signal would cancel the shutdown itself, mid-teardown
+            log.info("agent %s is already stopping", agent.id)
+            return
         signalled = True
         agent.request_stop()
         main.cancel()
@@ -130,24 +164,20 @@ async def _live(agent: Agent, failure: asyncio.Future[BaseException]) -> int:
 
     transport: ZenohTransport | None = None
     token: Handle | None = None
-    heartbeat: asyncio.Task[None] | None = None
+    tasks: list[asyncio.Future[None]] = []
     try:
-        transport = await asyncio.to_thread(ZenohTransport, agent.options.transport)
-
-        def on_error(exc: BaseException) -> None:
-            if not failure.done():
-                failure.set_result(exc)
-
-        agent._bus = Bus(transport, agent.options.run, agent.id, on_error=on_error)
+        transport = await _open(agent.options.transport)
+        agent._bus = Bus(transport, agent.options.run, agent.id,
+                         on_error=lambda exc: _fail(failure, exc))
         await agent.setup()
         token = agent.bus.declare_alive()
-        heartbeat = asyncio.create_task(_heartbeat(agent, agent.bus), name="heartbeat")
+        tasks.append(_start_heartbeat(agent, failure))
         agent.state = "running" if agent.state == "starting" else agent.state
         runner: asyncio.Future[None] = asyncio.ensure_future(agent.run())
+        tasks.append(runner)
         waits: set[asyncio.Future[object]] = {runner, failure}  # type: ignore[arg-type]
         done, _ = await asyncio.wait(waits, return_when=asyncio.FIRST_COMPLETED)
         if failure in done:
-            runner.cancel()
             raise failure.result()
         runner.result()
         return 0
@@ -159,13 +189,19 @@ async def _live(agent: Agent, failure: asyncio.Future[BaseException]) -> int:
         log.exception("agent %s failed", agent.id)
         return 1
     finally:
-        await _shutdown(agent, heartbeat, token, transport)
+        await _shutdown(agent, tasks, token, transport)
 
 
-async def _shutdown(agent: Agent, heartbeat: asyncio.Task[None] | None, token: Handle | None,
+async def _shutdown(agent: Agent, tasks: list[asyncio.Future[None]], token: Handle | None,
                     transport: ZenohTransport | None) -> None:
-    if heartbeat is not None:
-        heartbeat.cancel()
+    # ``run`` and the heartbeat end before ``teardown`` starts: teardown releases what they use.
+    # (Those already done have had their outcome reported.)
+    pending = [task for task in tasks if not task.done()]
+    for task in pending:
+        task.cancel()
+    for outcome in await asyncio.gather(*pending, return_exceptions=True):
+        if isinstance(outcome, Exception):
+            log.error("agent %s: %r while stopping", agent.id, outcome)
     try:
         await asyncio.shield(agent.teardown())
     except Exception:

@@ -18,6 +18,13 @@ M = TypeVar("M", bound=Message)
 class DecodeError(ValueError):
     """A payload is not valid JSON of the expected model (garbage, wrong schema, NaN…)."""
 
+    @classmethod
+    def of(cls, model: type[Message], exc: ValidationError) -> DecodeError:
+        """The error for ``exc``, naming the model, where it failed (first error) and why."""
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first.get("loc", ())) or "<root>"
+        return cls(f"invalid {model.__name__}: {where}: {first.get('msg')}")
+
 
 def encode(msg: Message) -> bytes:
     """The JSON bytes of ``msg`` (pydantic-core serialises straight to bytes, no str detour)."""
@@ -27,11 +34,11 @@ def encode(msg: Message) -> bytes:
 def decode(model: type[M], payload: bytes | bytearray) -> M:
     """Validate ``payload`` as ``model``; raise :class:`DecodeError` naming the problem."""
     try:
-        return model.model_validate_json(payload)
+        # The validator itself: model_validate_json only forwards to it, a call frame later.
+        msg: M = model.__pydantic_validator__.validate_json(payload)
     except ValidationError as exc:
-        first = exc.errors()[0]
-        where = ".".join(str(p) for p in first.get("loc", ())) or "<root>"
-        raise DecodeError(f"invalid {model.__name__}: {where}: {first.get('msg')}") from None
+        raise DecodeError.of(model, exc) from None
+    return msg
 
 
 def schema_name(model: type[Message]) -> str:

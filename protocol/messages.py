@@ -278,6 +278,9 @@ class StrategyRequest(Message):
     box: Pose
     goal: GoalPose
     obstacles: list[Obstacle] = Field(default_factory=list)
+    #: Consecutive rounds the box has barely moved (Kube & Zhang's stagnation): > 0 asks the
+    #: learner for a different strategy than the last one.
+    stagnant: Count = 0
 
 
 class Advice(Message):

@@ -1,0 +1,284 @@
+"""The leader's coordination of one transport round after another (§V).
+
+One round: a fresh box observation → ``StrategyRequest`` → ``Advice`` (or, when the learner is
+silent or gone, the leader's fallback) → ``Command`` → ``Ready`` from every assigned robot →
+``Begin`` → push for ``duration`` → settle → ``Experience`` → the next round. ``Begin`` is sent
+only once the Ready of every robot assigned in *this* round's Command has arrived. A ``Blocked``,
+a lost team-mate or the assemble timeout re-plans under a new round number; after
+``fallback_after_failures`` failed rounds in a row the leader plans itself, avoiding the contact
+points that were blocked. Stagnation (the box barely moved over the last few pushes) is passed
+on as ``StrategyRequest.stagnant``; an unchanged answer is then perturbed here.
+
+Timers: round timing counts sim time (from the agent's latest Sense/WorldState); the Advice
+timeout counts wall time (it detects a hung learner). The coordinator never waits: the agent
+calls it on messages and ticks, and it sends through ``send``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from agents.robot import strategy
+from agents.robot.params import Params
+from agents.robot.paths import Point
+from protocol.messages import (
+    Advice,
+    Assignment,
+    Begin,
+    Blocked,
+    Command,
+    Done,
+    Experience,
+    GoalPose,
+    Message,
+    Obstacle,
+    Pose,
+    Ready,
+    StrategyRequest,
+)
+
+__all__ = ["Coordinator", "Observation", "Source"]
+
+#: Who chose a round's strategy (``Command.source``).
+Source = Literal["ga", "rl", "leader"]
+
+
+@dataclass(frozen=True)
+class Observation:
+    """A fresh, trusted estimate of the world (a non-stale WorldState, or the leader's sensor)."""
+
+    box: Pose
+    sim_time: float
+    robots: dict[str, Point] = field(default_factory=dict)
+    obstacles: tuple[Obstacle, ...] = ()
+
+
+@dataclass
+class _Round:
+    """The bookkeeping of the round in progress."""
+
+    number: int
+    goal: GoalPose
+    state: int = 0
+    source: Source = "leader"
+    action: int | None = None
+    command: Command | None = None
+    ready: set[str] = field(default_factory=set)
+    before: Pose | None = None
+    started: float = 0.0
+    push_end: float = 0.0
+    asked_at: float = 0.0
+    attempts: int = 0
+
+
+class Coordinator:
+    """The leader's round state machine (phases: observe, advice, assemble, push, settle, done)."""
+
+    def __init__(self, me: str, term: int, first_round: int, goal: GoalPose | None,
+                 params: Params, send: Callable[[Message], None],
+                 team: Callable[[], list[str]], learner_gone: Callable[[], bool],
+                 clocks: tuple[Callable[[], float], Callable[[], float]],
+                 rng: np.random.Generator) -> None:
+        """``clocks`` is (sim, wall): the agent's latest sim time and its wall clock."""
+        self.me, self.term = me, term
+        self.goal = goal
+        self.phase = "observe"
+        self._p, self._send, self._team, self._learner_gone = params, send, team, learner_gone
+        self._now, self._clock = clocks
+        self._rng = rng
+        self._round = _Round(first_round - 1, goal or GoalPose(x=0.0, y=0.0))
+        self._since = 0.0
+        self._latest: Observation | None = None
+        self._failures = 0
+        self._blocked_betas: list[float] = []
+        self._settled: list[Point] = []
+        self._last: Command | None = None
+        self._unresponsive = False
+
+    @property
+    def round(self) -> int:
+        """The current round number."""
+        return self._round.number
+
+    @property
+    def command(self) -> Command | None:
+        """The current round's Command, once sent."""
+        return self._round.command
+
+    @property
+    def ready(self) -> frozenset[str]:
+        """The robots whose Ready for the current round has arrived."""
+        return frozenset(self._round.ready)
+
+    @property
+    def stagnant(self) -> int:
+        """How many consecutive rounds the box has been stagnant."""
+        k, p = self._p.behaviour.stagnation_rounds, self._p.behaviour
+        count = 0
+        while len(self._settled) > k + count and math.dist(
+                self._settled[-1 - count], self._settled[-1 - count - k]) < p.stagnation_distance:
+            count += 1
+        return count
+
+    # --- inputs --------------------------------------------------------------------------------
+
+    def on_observation(self, obs: Observation) -> None:
+        """A fresh box estimate: may start a round or finish one."""
+        self._latest = obs
+        if self.phase == "observe" and obs.sim_time >= self._since:
+            self._start(obs)
+        elif self.phase == "settle" and obs.sim_time >= self._since:
+            self._finish(obs)
+
+    def on_goal(self, goal: GoalPose) -> None:
+        """A new goal: rounds still gathering re-plan now; a push under way finishes first."""
+        if goal == self.goal or self.phase == "done":
+            return
+        self.goal = goal
+        if self.phase in ("advice", "assemble"):
+            self._replan(failed=False)
+
+    def on_advice(self, msg: Advice) -> None:
+        """The learner's answer for the current round."""
+        if self.phase != "advice" or (msg.term, msg.round) != (self.term, self.round):
+            return
+        self._unresponsive = False
+        team = self._team()
+        assignments = [a for a in msg.assignments if a.robot in team]
+        if not assignments:
+            self._command(self._fallback(), "leader")
+            return
+        self._round.state = msg.state
+        proposal = msg.ga if msg.choice == "ga" else msg.rl
+        self._round.action = proposal.action
+        if self.stagnant and self._last is not None and strategy.same_strategy(
+                assignments, self._last.assignments):
+            self._command(strategy.perturb(assignments, self._rng, self._p.robot,
+                                           self._p.behaviour), "leader")
+            return
+        self._command(assignments, msg.choice)
+
+    def on_ready(self, msg: Ready) -> None:
+        """A robot is at its contact point: Begin once every assigned robot is."""
+        cmd = self._round.command
+        if self.phase != "assemble" or cmd is None or (msg.term, msg.round) != (
+                self.term, self.round):
+            return
+        self._round.ready.add(msg.robot)
+        if {a.robot for a in cmd.assignments} <= self._round.ready:
+            self._begin()
+
+    def on_blocked(self, msg: Blocked) -> None:
+        """A robot cannot reach its contact point: re-plan with a new round."""
+        cmd = self._round.command
+        if self.phase != "assemble" or cmd is None or (msg.term, msg.round) != (
+                self.term, self.round):
+            return
+        self._blocked_betas += [a.beta for a in cmd.assignments if a.robot == msg.robot]
+        self._replan(failed=True)
+
+    def on_tick(self) -> None:
+        """Sim-time timers: the end of a push, the assemble timeout."""
+        b, now = self._p.behaviour, self._now()
+        if self.phase == "push" and now >= self._round.push_end:
+            self.phase, self._since = "settle", self._round.push_end + b.settle_time
+        elif self.phase == "assemble" and now - self._round.started > b.assemble_timeout:
+            self._replan(failed=True)
+
+    def on_wall(self) -> None:
+        """Wall-time timers: the Advice timeout, a team-mate lost while assembling."""
+        cmd = self._round.command
+        if self.phase == "advice" and self._clock() - self._round.asked_at > (
+                self._p.behaviour.advice_timeout):
+            self._ask_again()
+        elif self.phase == "assemble" and cmd is not None:
+            team = self._team()
+            if any(a.robot not in team for a in cmd.assignments):
+                self._replan(failed=False)
+
+    # --- the round -----------------------------------------------------------------------------
+
+    def _start(self, obs: Observation) -> None:
+        if self.goal is None:
+            return  # no goal heard yet: the next observation tries again
+        b = self._p.behaviour
+        if strategy.goal_reached(obs.box, self.goal, self._p.robot, b.goal_fraction):
+            self.phase = "done"
+            self._send(Done(term=self.term, rounds=max(self.round, 0), sim_time=obs.sim_time))
+            return
+        self._round = _Round(self.round + 1, self.goal, started=self._now(), before=obs.box)
+        self._round.state = strategy.alpha_bin(strategy.alpha(obs.box, self.goal), b.alpha_bins)
+        if self._failures >= b.fallback_after_failures or self._learner_gone():
+            self._command(self._fallback(), "leader")
+            return
+        self.phase = "advice"
+        self._ask()
+
+    def _ask(self) -> None:
+        obs, r = self._latest, self._round
+        assert obs is not None
+        r.asked_at, r.attempts = self._clock(), r.attempts + 1
+        self._send(StrategyRequest(term=self.term, round=r.number, leader=self.me,
+                                   robots=self._team(), box=obs.box, goal=r.goal,
+                                   obstacles=list(obs.obstacles), stagnant=self.stagnant))
+
+    def _ask_again(self) -> None:
+        attempts = 1 if self._unresponsive else self._p.behaviour.advice_attempts
+        if self._round.attempts < attempts and not self._learner_gone():
+            self._ask()
+            return
+        self._unresponsive = True  # later rounds wait for one timeout only, until it answers
+        self._command(self._fallback(), "leader")
+
+    def _fallback(self) -> list[Assignment]:
+        obs = self._latest
+        assert obs is not None
+        return strategy.fallback(obs.box, self._round.goal, self._team(), obs.robots,
+                                 obs.obstacles, self._p.robot, self._p.behaviour,
+                                 self._blocked_betas)
+
+    def _command(self, assignments: Sequence[Assignment], source: Source) -> None:
+        if not assignments:  # nobody can stand anywhere useful: try again on the next estimate
+            self._replan(failed=True)
+            return
+        self._round.source = source
+        if source == "leader":
+            self._round.action = None
+        cmd = Command(term=self.term, round=self.round, assignments=list(assignments),
+                      duration=self._p.behaviour.push_duration, source=source)
+        self._round.command, self._round.ready = cmd, set()
+        self._round.started = self._now()
+        self.phase = "assemble"
+        self._send(cmd)
+
+    def _begin(self) -> None:
+        now, b = self._now(), self._p.behaviour
+        self._round.before = self._latest.box if self._latest else self._round.before
+        self._round.push_end = now + b.push_duration
+        self.phase = "push"
+        self._send(Begin(term=self.term, round=self.round, duration=b.push_duration))
+
+    def _finish(self, obs: Observation) -> None:
+        r, cmd, b = self._round, self._round.command, self._p.behaviour
+        assert cmd is not None and r.before is not None
+        goal_now = self.goal or r.goal
+        self._send(Experience(
+            term=self.term, round=r.number, source=r.source, state=r.state,
+            action=r.action, assignments=cmd.assignments,
+            reward=strategy.reward(r.before, obs.box, r.goal, b.orientation_weight),
+            next_state=strategy.alpha_bin(strategy.alpha(obs.box, goal_now), b.alpha_bins),
+            box_before=r.before, box_after=obs.box, goal=r.goal, duration=b.push_duration))
+        self._settled.append((obs.box.x, obs.box.y))
+        self._failures, self._blocked_betas, self._last = 0, [], cmd
+        self.phase = "observe"
+        self._start(obs)
+
+    def _replan(self, *, failed: bool) -> None:
+        self._failures += int(failed)
+        self.phase, self._since = "observe", self._now()
+        self._round.command = None

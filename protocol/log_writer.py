@@ -1,0 +1,228 @@
+"""Recording a run's traffic into one MCAP file, following :mod:`protocol.log_format`.
+
+:meth:`TrafficWriter.write` is the recorder's hot path: a dict lookup from key to channel (the
+first payload of a key pays for ``topic_for_key`` and the channel registration), one pydantic
+validation, one append to the open chunk. Validation is what makes a log trustworthy (every
+payload is counted valid or invalid, per channel) and it also yields the header, so the publish
+time and sequence number cost nothing extra. A payload that fails validation takes the slow
+path: it is recorded as it came, counted, and its header salvaged if it has one.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import BinaryIO
+
+from pydantic import ValidationError
+from pydantic_core import SchemaValidator
+
+from protocol.codec import schema_bytes, schema_name
+from protocol.foxglove import RAW_IMAGE_SCHEMA, RAW_IMAGE_SCHEMA_NAME, raw_image
+from protocol.log_format import (
+    CAMERA_TOPIC,
+    CHUNK_SIZE,
+    DERIVED_FROM,
+    MESSAGE_ENCODING,
+    RUN_METADATA,
+    SCHEMA_ENCODING,
+    SUMMARY_METADATA,
+    payload_problem,
+    salvage_stamp,
+)
+from protocol.mcap_writer import McapWriter
+from protocol.messages import CameraFrame, Message
+from protocol.topics import topic_for_key
+
+__all__ = ["MAX_CHANNELS", "ChannelCounts", "LogStatistics", "TrafficWriter"]
+
+#: Distinct keys recorded at most; payloads on further new keys are dropped and counted as
+#: ``overflow`` (MCAP channel ids are uint16, and a flood of random keys must not exhaust them).
+MAX_CHANNELS = 4096
+_MAX_WALL_S = 2**63 / 1e9
+
+
+@dataclass(frozen=True)
+class ChannelCounts:
+    """The verdicts on one key's payloads; ``last_error`` says why the latest invalid one was."""
+
+    valid: int = 0
+    invalid: int = 0
+    last_error: str | None = None
+
+    @property
+    def messages(self) -> int:
+        """Every payload recorded on the key."""
+        return self.valid + self.invalid
+
+
+@dataclass(frozen=True)
+class LogStatistics:
+    """An immutable snapshot of a :class:`TrafficWriter`; ``written_*`` reached the OS."""
+
+    messages: int
+    valid: int
+    invalid: int
+    overflow: int
+    written_messages: int
+    written_chunks: int
+    written_bytes: int
+    channels: dict[str, ChannelCounts]
+
+
+class _Channel:
+    """A recorded key: its MCAP channel, its validator, its counts (mutable, hot)."""
+
+    __slots__ = ("camera", "id", "invalid", "key", "last_error", "model", "valid", "validator")
+
+    def __init__(self, key: str, channel_id: int, model: type[Message] | None) -> None:
+        self.key = key
+        self.id = channel_id
+        self.model = model
+        self.validator: SchemaValidator | None = (
+            model.__pydantic_validator__ if model is not None else None)  # type: ignore[assignment]
+        self.camera = model is CameraFrame
+        self.valid = self.invalid = 0
+        self.last_error: str | None = None
+
+    def counts(self) -> ChannelCounts:
+        return ChannelCounts(self.valid, self.invalid, self.last_error)
+
+
+class TrafficWriter:
+    """Writes the traffic of run ``run`` into ``out`` (a path, or a binary stream).
+
+    ``metadata`` becomes the ``boxpush`` metadata record, written first. Call :meth:`flush`
+    periodically (it closes the open chunk), and :meth:`finish` once (again is a no-op).
+    """
+
+    def __init__(self, out: Path | BinaryIO, run: str, *,
+                 metadata: Mapping[str, str] | None = None, chunk_size: int = CHUNK_SIZE,
+                 library: str = "boxpush") -> None:
+        self.run = run
+        self._mcap = McapWriter(out, chunk_size=chunk_size, library=library)
+        self._add = self._mcap.add_message  # bound once: write() is the hot path
+        self._channels: dict[str, _Channel] = {}
+        self._schemas: dict[str, int] = {}
+        self._camera_channel = 0
+        self._overflow = 0
+        if metadata is not None:
+            self._mcap.add_metadata(RUN_METADATA, dict(metadata))
+
+    # --- the hot path ----------------------------------------------------------------------
+
+    def write(self, key: str, payload: bytes, log_time: int) -> bool:
+        """Record ``payload`` received on ``key`` at ``log_time`` (ns); True when it is valid."""
+        channel = self._channels.get(key) or self._open(key)
+        if channel is None:
+            self._overflow += 1
+            return False
+        if channel.validator is None:
+            return self._write_schemaless(channel, payload, log_time)
+        try:
+            msg: Message = channel.validator.validate_json(payload)
+        except ValidationError:
+            return self._write_invalid(channel, payload, log_time)
+        header = msg.header
+        wall = header.wall_time
+        publish = int(wall * 1e9) if 0.0 < wall < _MAX_WALL_S else log_time
+        channel.valid += 1
+        self._add(channel.id, log_time, publish, header.seq, payload)
+        if channel.camera:
+            self._write_camera(channel, msg, log_time, publish)
+        return True
+
+    # --- the slow paths --------------------------------------------------------------------
+
+    def _write_invalid(self, channel: _Channel, payload: bytes, log_time: int) -> bool:
+        channel.invalid += 1
+        channel.last_error = payload_problem(channel.model, payload)
+        sequence, publish = salvage_stamp(payload, log_time)
+        self._mcap.add_message(channel.id, log_time, publish, sequence, payload)
+        return False
+
+    def _write_schemaless(self, channel: _Channel, payload: bytes, log_time: int) -> bool:
+        problem = payload_problem(None, payload)
+        if problem is not None:
+            return self._write_invalid(channel, payload, log_time)
+        channel.valid += 1
+        sequence, publish = salvage_stamp(payload, log_time)
+        self._mcap.add_message(channel.id, log_time, publish, sequence, payload)
+        return True
+
+    def _write_camera(self, channel: _Channel, frame: Message, log_time: int,
+                      publish: int) -> None:
+        assert isinstance(frame, CameraFrame)
+        if not self._camera_channel:
+            schema = self._mcap.register_schema(RAW_IMAGE_SCHEMA_NAME, SCHEMA_ENCODING,
+                                                RAW_IMAGE_SCHEMA)
+            self._camera_channel = self._mcap.register_channel(
+                CAMERA_TOPIC, MESSAGE_ENCODING, schema, {DERIVED_FROM: channel.key})
+        self._mcap.add_message(self._camera_channel, log_time, publish, frame.header.seq,
+                               raw_image(frame, publish))
+
+    def _open(self, key: str) -> _Channel | None:
+        """Register the channel of a key seen for the first time (None when over the cap)."""
+        if len(self._channels) >= MAX_CHANNELS:
+            return None
+        topic = topic_for_key(self.run, key)
+        model = topic.model if topic is not None else None
+        schema_id = self._schema(model) if model is not None else 0
+        channel_id = self._mcap.register_channel(key, MESSAGE_ENCODING, schema_id)
+        channel = self._channels[key] = _Channel(key, channel_id, model)
+        return channel
+
+    def _schema(self, model: type[Message]) -> int:
+        name = schema_name(model)
+        if name not in self._schemas:
+            self._schemas[name] = self._mcap.register_schema(name, SCHEMA_ENCODING,
+                                                             schema_bytes(model))
+        return self._schemas[name]
+
+    # --- lifecycle -------------------------------------------------------------------------
+
+    def flush(self) -> None:
+        """Close the open chunk so it reaches the file soon (no-op once finished)."""
+        if not self._mcap.finished:
+            self._mcap.close_chunk()
+
+    def wait_written(self) -> None:
+        """Block until everything closed so far is in the file (tests, benchmarks)."""
+        self._mcap.wait_written()
+
+    def statistics(self) -> LogStatistics:
+        """Counts so far, per key and in total."""
+        written = self._mcap.statistics()
+        channels = {key: c.counts() for key, c in self._channels.items()}
+        return LogStatistics(
+            messages=sum(c.messages for c in channels.values()),
+            valid=sum(c.valid for c in channels.values()),
+            invalid=sum(c.invalid for c in channels.values()),
+            overflow=self._overflow, written_messages=written.written_messages,
+            written_chunks=written.written_chunks, written_bytes=written.written_bytes,
+            channels=channels)
+
+    @property
+    def finished(self) -> bool:
+        """True once :meth:`finish` ran."""
+        return self._mcap.finished
+
+    def finish(self, extra: Mapping[str, str] | None = None) -> None:
+        """Write the ``boxpush.summary`` metadata (counts, plus ``extra``), the index and the
+        footer, and close the file. Safe to call twice: the second call does nothing."""
+        if self._mcap.finished:
+            return
+        self._mcap.add_metadata(SUMMARY_METADATA, self._summary(extra or {}))
+        self._mcap.finish()
+
+    def _summary(self, extra: Mapping[str, str]) -> dict[str, str]:
+        stats = self.statistics()
+        per_key = {key: {"valid": c.valid, "invalid": c.invalid, "last_error": c.last_error}
+                   for key, c in stats.channels.items()}
+        return {
+            "messages": str(stats.messages), "valid": str(stats.valid),
+            "invalid": str(stats.invalid), "overflow": str(stats.overflow),
+            "channels": json.dumps(per_key, sort_keys=True), **extra,
+        }

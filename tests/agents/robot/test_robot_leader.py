@@ -1,0 +1,250 @@
+"""The leader's rounds: request after a fresh WorldState, Command after Advice, Begin only after
+every assigned robot's Ready of this round, re-planning on Blocked, the reward's sign, Done at the
+goal, the fallback when the learner is silent or gone, stagnation."""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Awaitable, Callable
+
+import pytest
+from robot_harness import BOX, GOAL, Bench, FakeClock, advice, until
+
+from agents.robot.leader import Coordinator
+from protocol import messages as m
+from protocol import topics as t
+
+TEAM = ["robot-1", "robot-2", "robot-3"]
+PLAN = [m.Assignment(robot="robot-1", beta=0.5, theta=0.0, force=3000.0),
+        m.Assignment(robot="robot-2", beta=0.45, theta=0.0, force=3000.0),
+        m.Assignment(robot="robot-3", beta=0.55, theta=0.0, force=3000.0)]
+ME = PLAN[0]
+
+
+async def make_leader(bench: Bench) -> Coordinator:
+    """Bring robot-1 to lead term 1 with a goal and a team of three; its coordinator."""
+    bench.alive("robot-2", "robot-3", "learner")
+    bench.goal()
+    await until(lambda: bench.agent.beliefs.goal == GOAL)
+    x, y = bench.stand(0.0)
+    await bench.sense(at=5.0, x=x, y=y, box=BOX, touching_box=True)
+    for _ in range(6):
+        await bench.sense(x=x, y=y, box=BOX, touching_box=True)
+    await bench.got(m.Leader).next()
+    coordinator = bench.agent.leadership.coordinator
+    assert coordinator is not None
+    return coordinator
+
+
+async def command(bench: Bench, plan: list[m.Assignment] = PLAN, choice: str = "ga",
+                  box: m.Pose = BOX) -> m.Command:
+    """A fresh WorldState → the request → Advice → the leader's Command."""
+    bench.world_state(box)
+    request = await bench.got(m.StrategyRequest).next()
+    bench.send("learner", t.ADVICE, advice(request.term, request.round, plan, choice))
+    return await bench.got(m.Command).next()
+
+
+async def all_ready(bench: Bench, cmd: m.Command, box: m.Pose = BOX) -> m.Begin:
+    """Every robot reports Ready (the leader by standing at its point); the Begin."""
+    for robot in ("robot-2", "robot-3"):
+        bench.send(robot, t.READY, m.Ready(term=cmd.term, round=cmd.round, robot=robot))
+    x, y = bench.stand(ME.beta, box)
+    await bench.sense(x=x, y=y, box=box, touching_box=True)
+    return await bench.got(m.Begin).next()
+
+
+async def push_and_settle(bench: Bench, box_after: m.Pose) -> m.Experience:
+    """The leader pushes out the step; then vision reports ``box_after``; the Experience."""
+    x, y = bench.stand(ME.beta)
+    while isinstance(await bench.sense(x=x, y=y, box=BOX, touching_box=True), m.Push):
+        pass
+    for _ in range(3):
+        await bench.sense(x=x, y=y, box=BOX)
+    bench.world_state(box_after)
+    return await bench.got(m.Experience).next()
+
+
+def run(body: Callable[[Bench], Awaitable[None]], clock: FakeClock | None = None) -> None:
+    async def main() -> None:
+        bench = await Bench(clock=clock).start()
+        try:
+            await body(bench)
+        finally:
+            bench.close()
+
+    asyncio.run(main())
+
+
+def test_the_leader_asks_for_a_strategy_after_a_fresh_world_state() -> None:
+    async def body(bench: Bench) -> None:
+        await make_leader(bench)
+        bench.world_state(m.Pose(x=1.0, y=1.0), stale=True)
+        bench.world_state(None)
+        bench.world_state(BOX)
+        request = await bench.got(m.StrategyRequest).next()
+        assert (request.term, request.round, request.leader) == (1, 1, "robot-1")
+        assert request.robots == TEAM and request.box == BOX and request.goal == GOAL
+        assert request.stagnant == 0
+        assert bench.agent.state == "lead:advice"
+
+    run(body)
+
+
+def test_advice_becomes_the_command_and_wrong_rounds_are_ignored() -> None:
+    async def body(bench: Bench) -> None:
+        await make_leader(bench)
+        bench.world_state(BOX)
+        request = await bench.got(m.StrategyRequest).next()
+        bench.send("learner", t.ADVICE, advice(1, request.round + 5, PLAN[:1], "rl"))
+        bench.send("learner", t.ADVICE, advice(1, request.round, PLAN, "rl"))
+        cmd = await bench.got(m.Command).next()
+        assert (cmd.term, cmd.round, cmd.source, cmd.assignments) == (1, 1, "rl", PLAN)
+        assert not bench.got(m.Command).fresh()
+
+    run(body)
+
+
+def test_begin_waits_for_every_assigned_robot_of_this_round() -> None:
+    async def body(bench: Bench) -> None:
+        coordinator = await make_leader(bench)
+        cmd = await command(bench)
+        bench.send("robot-2", t.READY, m.Ready(term=1, round=cmd.round, robot="robot-2"))
+        bench.send("robot-3", t.READY, m.Ready(term=1, round=cmd.round - 1, robot="robot-3"))
+        bench.send("robot-9", t.READY, m.Ready(term=1, round=cmd.round, robot="robot-9"))
+        x, y = bench.stand(ME.beta)
+        await bench.sense(x=x, y=y, box=BOX, touching_box=True)
+        ready = await bench.got(m.Ready).next()
+        assert (ready.round, ready.robot) == (cmd.round, "robot-1")
+        await until(lambda: {"robot-1", "robot-2"} <= coordinator.ready)
+        assert not bench.got(m.Begin).fresh(), "Begin before robot-3's Ready of this round"
+        bench.send("robot-3", t.READY, m.Ready(term=1, round=cmd.round, robot="robot-3"))
+        begin = await bench.got(m.Begin).next()
+        assert (begin.term, begin.round) == (1, cmd.round)
+        assert begin.header.wall_time >= ready.header.wall_time
+
+    run(body)
+
+
+def test_blocked_replans_with_a_new_round() -> None:
+    async def body(bench: Bench) -> None:
+        await make_leader(bench)
+        cmd = await command(bench)
+        bench.send("robot-2", t.BLOCKED, m.Blocked(term=1, round=cmd.round, robot="robot-2"))
+        await until(lambda: bench.agent.state == "lead:observe")
+        await bench.sense(box=BOX)
+        bench.world_state(BOX)
+        request = await bench.got(m.StrategyRequest).next()
+        assert request.round == cmd.round + 1
+
+    run(body)
+
+
+@pytest.mark.parametrize(("after", "sign"), [(m.Pose(x=215.0, y=200.0), 1.0),
+                                             (m.Pose(x=190.0, y=200.0), -1.0)])
+def test_experience_rewards_getting_closer(after: m.Pose, sign: float) -> None:
+    async def body(bench: Bench) -> None:
+        await make_leader(bench)
+        cmd = await command(bench, choice="rl")
+        await all_ready(bench, cmd)
+        experience = await push_and_settle(bench, after)
+        assert experience.reward * sign > 0.0
+        assert abs(experience.reward - (120.0 - abs(GOAL.x - after.x))) < 1e-9
+        assert (experience.round, experience.source, experience.action) == (1, "rl", 3)
+        assert experience.box_before == BOX and experience.box_after == after
+        assert experience.assignments == PLAN and experience.goal == GOAL
+        next_request = await bench.got(m.StrategyRequest).next()  # the next round starts at once
+        assert next_request.round == 2 and next_request.box == after
+
+    run(body)
+
+
+def test_done_when_the_box_is_within_the_tolerance() -> None:
+    async def body(bench: Bench) -> None:
+        await make_leader(bench)
+        bench.world_state(m.Pose(x=GOAL.x - 9.0, y=GOAL.y))  # inside 10, outside 0.8 x 10
+        request = await bench.got(m.StrategyRequest).next()
+        assert request.round == 1
+        bench.send("robot-1", t.GOAL, m.Goal(goal=m.GoalPose(x=GOAL.x - 4.0, y=GOAL.y)))
+        await until(lambda: bench.agent.beliefs.goal != GOAL)
+        await bench.sense(box=BOX)
+        bench.world_state(m.Pose(x=GOAL.x - 9.0, y=GOAL.y))
+        done = await bench.got(m.Done).next()
+        assert done.term == 1 and done.success
+        reply = await bench.sense(box=BOX)
+        assert isinstance(reply, m.Drive) and (reply.vx, reply.vy) == (0.0, 0.0)
+        assert bench.agent.state == "done"
+
+    run(body)
+
+
+def test_a_silent_learner_is_asked_again_then_the_leader_plans_itself() -> None:
+    clock = FakeClock()
+
+    async def body(bench: Bench) -> None:
+        await make_leader(bench)
+        bench.world_state(BOX, robots=[m.RobotPose(id=r, x=150.0, y=200.0) for r in TEAM])
+        first = await bench.got(m.StrategyRequest).next()
+        for _ in range(2):
+            clock.advance(2.1)
+            bench.agent.on_wall_tick()
+            again = await bench.got(m.StrategyRequest).next()
+            assert (again.term, again.round) == (first.term, first.round)
+        clock.advance(2.1)
+        bench.agent.on_wall_tick()
+        cmd = await bench.got(m.Command).next()
+        assert cmd.source == "leader" and cmd.round == first.round
+        assert {a.robot for a in cmd.assignments} <= set(TEAM) and cmd.assignments
+        assert all(abs(a.theta) < 0.2 or abs(a.theta - 6.283) < 0.2 for a in cmd.assignments)
+
+    run(body, clock)
+
+
+def test_a_vanished_learner_means_the_fallback_at_once() -> None:
+    async def body(bench: Bench) -> None:
+        await make_leader(bench)
+        bench.kill("learner")
+        await until(lambda: bench.agent.leadership.team.gone("learner"))
+        bench.world_state(BOX)
+        cmd = await bench.got(m.Command).next()
+        assert cmd.source == "leader"
+        assert not bench.got(m.StrategyRequest).fresh()
+
+    run(body)
+
+
+def test_stagnation_is_reported_and_a_repeated_answer_perturbed() -> None:
+    async def body(bench: Bench) -> None:
+        coordinator = await make_leader(bench)
+        for _ in range(4):  # four rounds in which the box does not move at all
+            cmd = await command(bench, box=BOX) if _ == 0 else await answer(bench)
+            assert cmd.source == "ga"
+            await all_ready(bench, cmd)
+            await push_and_settle(bench, BOX)
+        request = await bench.got(m.StrategyRequest).next()
+        assert request.stagnant >= 1 and coordinator.stagnant >= 1
+        bench.send("learner", t.ADVICE, advice(1, request.round, PLAN))
+        cmd = await bench.got(m.Command).next()
+        assert cmd.source == "leader" and cmd.assignments != PLAN
+
+    async def answer(bench: Bench) -> m.Command:
+        request = await bench.got(m.StrategyRequest).next()
+        bench.send("learner", t.ADVICE, advice(1, request.round, PLAN))
+        return await bench.got(m.Command).next()
+
+    run(body)
+
+
+def test_a_goal_change_replans_a_round_still_gathering() -> None:
+    async def body(bench: Bench) -> None:
+        await make_leader(bench)
+        cmd = await command(bench)
+        new_goal = m.GoalPose(x=60.0, y=340.0)
+        bench.send("world", t.GOAL, m.Goal(goal=new_goal))
+        await until(lambda: bench.agent.state == "lead:observe")
+        await bench.sense(box=BOX)
+        bench.world_state(BOX)
+        request = await bench.got(m.StrategyRequest).next()
+        assert request.round == cmd.round + 1 and request.goal == new_goal
+
+    run(body)

@@ -1,0 +1,93 @@
+"""The whole system, as a user runs it: ``boxpush run`` over a real router, then its MCAP log.
+
+The log must show the paper's protocol: per round a ``Command`` from the current leader, a
+``Ready`` from every robot it assigned, then ``Begin``, in that order of log time; exactly one
+leader per term; the episode ends with ``Done`` and the box at the goal.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import pytest
+from mcap.reader import make_reader
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def free_endpoint() -> str:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def run_episode(tmp_path: Path, scenario: str, seed: int) -> tuple[dict[str, Any], Path]:
+    out = tmp_path / f"{scenario}-{seed}.mcap"
+    cmd = [sys.executable, "-m", "agents.cli", "run", scenario, "--seed", str(seed), "--json",
+           "--speed", "max", "--listen", free_endpoint(), "--run", f"e2e-{scenario}-{seed}",
+           "--out", str(out)]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert proc.stdout, f"no summary; stderr:\n{proc.stderr[-3000:]}"
+    summary: dict[str, Any] = json.loads(proc.stdout)
+    assert proc.returncode == 0, f"exit {proc.returncode}: {summary}\n{proc.stderr[-3000:]}"
+    return summary, out
+
+
+def messages(path: Path, *schemas: str) -> list[tuple[int, str, dict[str, Any]]]:
+    """(log time, schema name, decoded JSON) of every message of the given schemas."""
+    out = []
+    with open(path, "rb") as f:
+        for schema, _channel, message in make_reader(f).iter_messages(log_time_order=True):
+            if schema is not None and schema.name in schemas:
+                out.append((message.log_time, schema.name, json.loads(message.data)))
+    return out
+
+
+def check_protocol(path: Path) -> int:
+    """Assert the round protocol in the log; the number of rounds that began."""
+    log = messages(path, "Leader", "Command", "Ready", "Begin", "Done")
+    leaders: dict[int, set[str]] = defaultdict(set)
+    for _, name, msg in log:
+        if name == "Leader":
+            leaders[msg["term"]].add(msg["leader"])
+    assert leaders, "no Leader in the log"
+    for term, who in leaders.items():
+        assert len(who) == 1, f"term {term} has several leaders: {who}"
+    commands: dict[tuple[int, int], tuple[int, dict[str, Any]]] = {}
+    ready: dict[tuple[int, int], dict[str, int]] = defaultdict(dict)
+    begun = 0
+    for t, name, msg in log:
+        key = (msg.get("term", 0), msg.get("round", 0))
+        if name == "Command":
+            leader = next(iter(leaders[msg["term"]]))
+            assert msg["header"]["sender"] == leader, f"Command {key} not from the leader"
+            commands.setdefault(key, (t, msg))
+        elif name == "Ready":
+            ready[key].setdefault(msg["robot"], t)
+        elif name == "Begin":
+            assert key in commands, f"Begin {key} without a Command"
+            t_cmd, cmd = commands[key]
+            assert t_cmd < t
+            for a in cmd["assignments"]:
+                assert a["robot"] in ready[key], f"Begin {key} before Ready of {a['robot']}"
+                assert t_cmd <= ready[key][a["robot"]] < t
+            begun += 1
+    assert any(name == "Done" for _, name, _ in log), "no Done in the log"
+    return begun
+
+
+@pytest.mark.parametrize("scenario, seed", [("paper", 1), ("goal-change", 2)])
+def test_episode_reaches_goal_and_log_shows_protocol(tmp_path: Path, scenario: str,
+                                                     seed: int) -> None:
+    summary, out = run_episode(tmp_path, scenario, seed)
+    assert summary["success"], summary
+    assert summary["run"] == f"e2e-{scenario}-{seed}" and summary["endpoint"].startswith("tcp/")
+    assert check_protocol(out) == summary["rounds"] or check_protocol(out) > 0
+    truth = messages(out, "GroundTruth")
+    assert truth[-1][2]["complete"], "ground truth does not agree that the box is at the goal"

@@ -1,0 +1,183 @@
+"""Helpers for tests that run real processes over a real zenoh router on loopback.
+
+Plain functions (fixtures wrapping them live in ``tests/conftest.py``); import them as
+``from support import ...`` (pytest puts ``tests/`` on ``sys.path`` for its conftest). Every wait
+here waits for an event (a line on stdout, a liveliness token, a sample) with a deadline;
+nothing sleeps. Every process is started in its own session (``start_new_session=True``) so it
+can be signalled, and killed as a group, without touching the test runner.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+from typing import IO
+
+import zenoh
+
+from protocol.transport import TransportConfig
+
+__all__ = [
+    "EVENT_TIMEOUT_S",
+    "ROOT",
+    "Processes",
+    "free_endpoint",
+    "kill_group",
+    "open_session",
+    "spawn",
+    "spawn_agent",
+    "start_router",
+    "stop",
+    "wait_for_sample",
+    "wait_for_token",
+]
+
+#: Generous: a loaded CI machine imports pydantic and zenoh slowly.
+EVENT_TIMEOUT_S = 60.0
+#: The repository root: the working directory of spawned processes.
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def free_endpoint() -> str:
+    """A TCP loopback endpoint on a port that was free a moment ago."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def spawn(args: Sequence[str], log: Path, *, stdout: int | IO[bytes] | None = None
+          ) -> subprocess.Popen[bytes]:
+    """Start ``python args…`` in its own session, stderr (and stdout unless given) to ``log``."""
+    with log.open("ab") as sink:
+        return subprocess.Popen(
+            [sys.executable, *args], cwd=ROOT, start_new_session=True,
+            stdin=subprocess.DEVNULL, stdout=sink if stdout is None else stdout, stderr=sink)
+
+
+def start_router(endpoint: str, log: Path, timeout: float = EVENT_TIMEOUT_S
+                 ) -> subprocess.Popen[bytes]:
+    """Start ``agents.router`` on ``endpoint`` and return once it printed ``ready``."""
+    proc = spawn(["-m", "agents.router", "--listen", endpoint], log, stdout=subprocess.PIPE)
+    ready = threading.Event()
+
+    def read() -> None:  # also keeps draining stdout, so the router never blocks on it
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            if line.startswith(b"ready"):
+                ready.set()
+
+    threading.Thread(target=read, daemon=True).start()
+    if not ready.wait(timeout):
+        kill_group(proc)
+        raise TimeoutError(f"router on {endpoint} not ready in {timeout} s; see {log}")
+    return proc
+
+
+def spawn_agent(kind: str, *, run: str, endpoint: str, log: Path, agent_id: str | None = None,
+                args: Sequence[str] = ()) -> subprocess.Popen[bytes]:
+    """Start ``python -m agents.process KIND`` connected to ``endpoint``."""
+    ident = ["--id", agent_id] if agent_id else []
+    return spawn(["-m", "agents.process", kind, *ident, "--run", run, "--connect", endpoint,
+                  *args], log)
+
+
+def stop(proc: subprocess.Popen[bytes], sig: signal.Signals = signal.SIGTERM,
+         timeout: float = EVENT_TIMEOUT_S) -> int:
+    """Send ``sig`` and wait for the exit status (killing the group if it does not come)."""
+    if proc.poll() is None:
+        proc.send_signal(sig)
+    try:
+        return proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        kill_group(proc)
+        raise
+
+
+def kill_group(proc: subprocess.Popen[bytes]) -> None:
+    """SIGKILL the process's whole group (it leads its own session) and reap it."""
+    with contextlib.suppress(ProcessLookupError, PermissionError):
+        os.killpg(proc.pid, signal.SIGKILL)
+    with contextlib.suppress(subprocess.TimeoutExpired):
+        proc.wait(10)
+
+
+@contextlib.contextmanager
+def open_session(endpoint: str) -> Iterator[zenoh.Session]:
+    """A raw zenoh client session to the router at ``endpoint`` (loopback, no scouting)."""
+    session = zenoh.open(TransportConfig(connect=(endpoint,)).to_zenoh())
+    try:
+        yield session
+    finally:
+        session.close()  # type: ignore[no-untyped-call]
+
+
+def wait_for_token(session: zenoh.Session, key: str, timeout: float = EVENT_TIMEOUT_S) -> None:
+    """Return once a liveliness token ``key`` exists (already, or appearing later)."""
+    seen = threading.Event()
+
+    def on_sample(sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            seen.set()
+
+    sub = session.liveliness().declare_subscriber(key, on_sample, history=True)
+    try:
+        if not seen.wait(timeout):
+            raise TimeoutError(f"no liveliness token {key} within {timeout} s")
+    finally:
+        sub.undeclare()
+
+
+def wait_for_sample(session: zenoh.Session, keyexpr: str, accept: Callable[[bytes], bool],
+                    timeout: float = EVENT_TIMEOUT_S) -> bytes:
+    """The first payload on ``keyexpr`` that ``accept`` accepts (TimeoutError if none)."""
+    found: list[bytes] = []
+    done = threading.Event()
+
+    def on_sample(sample: zenoh.Sample) -> None:
+        payload = sample.payload.to_bytes()
+        if not done.is_set() and accept(payload):
+            found.append(payload)
+            done.set()
+
+    sub = session.declare_subscriber(keyexpr, on_sample)
+    try:
+        if not done.wait(timeout):
+            raise TimeoutError(f"no accepted sample on {keyexpr} within {timeout} s")
+    finally:
+        sub.undeclare()
+    return found[0]
+
+
+class Processes:
+    """Agent processes of one test; :meth:`kill_all` runs at teardown."""
+
+    def __init__(self, endpoint: str, folder: Path) -> None:
+        self.endpoint = endpoint
+        self.folder = folder
+        self.started: list[subprocess.Popen[bytes]] = []
+
+    def agent(self, kind: str, *, run: str, agent_id: str | None = None,
+              args: tuple[str, ...] = ()) -> subprocess.Popen[bytes]:
+        """Start an agent; its stderr goes to ``<tmp>/<id>.log``."""
+        log = self.folder / f"{agent_id or kind}.log"
+        proc = spawn_agent(kind, run=run, endpoint=self.endpoint, log=log, agent_id=agent_id,
+                           args=args)
+        self.started.append(proc)
+        return proc
+
+    def log(self, agent_id: str) -> str:
+        """What an agent wrote to stderr (for assertion messages)."""
+        path = self.folder / f"{agent_id}.log"
+        return path.read_text(errors="replace") if path.exists() else ""
+
+    def kill_all(self) -> None:
+        """SIGKILL every group still around."""
+        for proc in self.started:
+            kill_group(proc)
