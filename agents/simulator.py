@@ -19,6 +19,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import time
+from typing import Literal
 
 from agents.runtime import Agent, AgentOptions
 from agents.world_messages import camera_frame, ground_truth, sense_message, to_command
@@ -54,6 +55,10 @@ class Simulator(Agent):
         self.world = World(self.resolved)
         self.speed = None if options.speed == "max" else float(options.speed)
         self.camera_scale = float(options.params.get("camera_scale", CAMERA_SCALE))
+        encoding = options.params.get("camera_encoding", "png")
+        if encoding not in ("png", "rgb8"):
+            raise ValueError(f"camera_encoding must be png or rgb8, not {encoding!r}")
+        self.camera_encoding: Literal["png", "rgb8"] = "png" if encoding == "png" else "rgb8"
         expect = options.params.get("expect", "")
         self.expected = {a for a in expect.split(",") if a}
         self._alive: set[str] = set()
@@ -134,7 +139,8 @@ class Simulator(Agent):
         snap = self.world.snapshot()
         self.bus.publish(t.GROUND_TRUTH, ground_truth(snap))
         if self.world.tick % self._camera_every == 0:
-            frame = camera_frame(snap, self.resolved, self._frames, self.camera_scale)
+            frame = camera_frame(snap, self.resolved, self._frames, self.camera_scale,
+                                 self.camera_encoding)
             self.bus.publish(t.CAMERA, frame, droppable=True)
             self._frames += 1
         if (snap.goal != self._goal

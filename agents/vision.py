@@ -44,6 +44,7 @@ from protocol import messages as m
 from protocol.bus import Subscription
 from protocol.topics import CAMERA, GOAL, SENSE, WORLD_STATE
 from world.camera import Image, decode_frame
+from world.png import decode_png
 from world.scenario import Defaults, Scenario, load_scenario, resolve
 
 __all__ = ["BOX_HOLD_S", "STALE_AFTER_S", "WALL_STALE_S", "VisionAgent", "VisionConfig"]
@@ -179,7 +180,11 @@ class VisionAgent(Agent):
     def _on_frame(self, msg: m.CameraFrame) -> None:
         started = time.perf_counter()
         try:
-            image = decode_frame(msg.data, msg.width, msg.height)
+            image = (decode_png(msg.data) if msg.encoding == "png"
+                     else decode_frame(msg.data, msg.width, msg.height))
+            if image.shape[:2] != (msg.height, msg.width):
+                raise ValueError(f"a {image.shape[1]}x{image.shape[0]} image in a frame that "
+                                 f"says {msg.width}x{msg.height}")
         except ValueError as exc:  # the sender's bug: skip the frame rather than die
             self._bad_frames += 1
             self._warn_once("bad-frame", "skipping a bad camera frame: %s", exc)

@@ -6,9 +6,12 @@ process meets the wire.
 
 from __future__ import annotations
 
+from typing import Literal
+
 from protocol import messages as m
 from world import camera
 from world.physics import Drive, Push, SenseReading, Snapshot
+from world.png import encode_png
 from world.scenario import ResolvedScenario
 
 __all__ = ["WALL_NAMES", "camera_frame", "ground_truth", "sense_message", "to_command"]
@@ -45,7 +48,7 @@ def ground_truth(snap: Snapshot) -> m.GroundTruth:
 
 
 def camera_frame(snap: Snapshot, resolved: ResolvedScenario, frame: int,
-                 scale: float) -> m.CameraFrame:
+                 scale: float, encoding: Literal["png", "rgb8"] = "png") -> m.CameraFrame:
     """Render the top-down camera image of a snapshot."""
     s = resolved.scenario
     radius = s.robots.radius
@@ -58,8 +61,9 @@ def camera_frame(snap: Snapshot, resolved: ResolvedScenario, frame: int,
     )
     image = camera.render(scene, scale)
     height, width = image.shape[:2]
+    data = encode_png(image) if encoding == "png" else camera.encode_frame(image)
     return m.CameraFrame(frame=frame, width=width, height=height, scale=scale,
-                         data=camera.encode_frame(image))
+                         encoding=encoding, data=data)
 
 
 def to_command(msg: m.Drive | m.Push) -> Drive | Push:

@@ -148,7 +148,11 @@ class GroundTruth(Message):
 
 
 class CameraFrame(Message):
-    """A top-down image of the arena (raw ``rgb8``, row-major, row 0 = top of the arena)."""
+    """A top-down image of the arena, row 0 = top of the arena.
+
+    ``encoding`` is ``png`` (8-bit RGB PNG, the default: a few KB a frame) or ``rgb8`` (raw,
+    row-major, ``step = 3 * width``).
+    """
 
     model_config = ConfigDict(ser_json_bytes="base64", val_json_bytes="base64")
 
@@ -156,7 +160,7 @@ class CameraFrame(Message):
     width: Annotated[int, Field(gt=0)]
     height: Annotated[int, Field(gt=0)]
     scale: Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
-    encoding: Literal["rgb8"] = "rgb8"
+    encoding: Literal["rgb8", "png"] = "rgb8"
     data: bytes
 
 
