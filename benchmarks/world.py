@@ -42,7 +42,7 @@ def spawn(args: list[str]) -> subprocess.Popen[bytes]:
                             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE)
 
 
-async def measure_processes(scenario: Path, sim_seconds: float, camera: bool) -> float:
+async def measure_processes(scenario: Path, sim_seconds: float, encoding: str) -> float:
     endpoint = free_endpoint()
     router = spawn(["agents.router", "--listen", endpoint])
     assert router.stdout is not None
@@ -51,8 +51,7 @@ async def measure_processes(scenario: Path, sim_seconds: float, camera: bool) ->
     robots = ["robot-1", "robot-2", "robot-3"]
     common = ["--run", run, "--connect", endpoint, "--scenario", str(scenario), "--seed", "1"]
     params = ["--param", f"expect={','.join(robots)}"]
-    if not camera:
-        params += ["--param", "camera_scale=0.05"]
+    params += ["--param", f"camera_encoding={encoding}"]
     procs = [spawn(["agents.process", "world", "--id", "world", "--speed", "max",
                     *common, *params])]
     procs += [spawn(["agents.process", "agents.scripted:ScriptedRobot", "--id", r, *common])
@@ -102,9 +101,10 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--sim-seconds", type=float, default=60.0)
     p.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "paper.toml")
+    p.add_argument("--camera-encoding", choices=["png", "rgb8"], default="png")
     args = p.parse_args()
     physics = measure_physics(args.scenario, args.sim_seconds)
-    full = asyncio.run(measure_processes(args.scenario, args.sim_seconds, camera=True))
+    full = asyncio.run(measure_processes(args.scenario, args.sim_seconds, args.camera_encoding))
     print(f"physics + sensing alone, in process : {physics:8.1f} sim s / wall s")
     print(f"world + 3 scripted robot processes  : {full:8.1f} sim s / wall s  "
           f"(target >= 50; {full / physics:.2f}x of physics alone)")

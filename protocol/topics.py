@@ -77,6 +77,8 @@ class Topic(Generic[M]):
 
     suffix: str
     model: type[M]
+    #: Latency matters more than throughput (the control loop's request/reply): no batching.
+    express: bool = False
 
     @property
     def per_agent(self) -> bool:
@@ -111,9 +113,9 @@ def _topic_regex(pattern: str) -> re.Pattern[str]:
 HEARTBEAT = Topic("heartbeat/{id}", m.Heartbeat)
 GROUND_TRUTH = Topic("world/truth", m.GroundTruth)
 CAMERA = Topic("world/camera", m.CameraFrame)
-SENSE = Topic("robot/{id}/sense", m.Sense)
-DRIVE = Topic("robot/{id}/drive", m.Drive)
-PUSH = Topic("robot/{id}/push", m.Push)
+SENSE = Topic("robot/{id}/sense", m.Sense, express=True)
+DRIVE = Topic("robot/{id}/drive", m.Drive, express=True)
+PUSH = Topic("robot/{id}/push", m.Push, express=True)
 GOAL = Topic("world/goal", m.Goal)
 WORLD_STATE = Topic("vision/state", m.WorldState)
 BOX_FOUND = Topic("team/found", m.BoxFound)

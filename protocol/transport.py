@@ -44,7 +44,8 @@ class Handle(Protocol):
 class Transport(Protocol):
     """Bytes pub/sub plus liveliness tokens."""
 
-    def put(self, key: str, payload: bytes, *, droppable: bool = False) -> None: ...
+    def put(self, key: str, payload: bytes, *, droppable: bool = False,
+            express: bool = False) -> None: ...
 
     def subscribe(self, keyexpr: str, callback: DataCallback) -> Handle: ...
 
@@ -91,7 +92,7 @@ class ZenohTransport:
 
     def __init__(self, config: TransportConfig) -> None:
         self._session = zenoh.open(config.to_zenoh())
-        self._publishers: dict[tuple[str, bool], zenoh.Publisher] = {}
+        self._publishers: dict[tuple[str, bool, bool], zenoh.Publisher] = {}
         self._declared: list[Handle] = []
         self._lock = threading.Lock()
 
@@ -100,17 +101,23 @@ class ZenohTransport:
         """The underlying session (for tools that need raw zenoh)."""
         return self._session
 
-    def put(self, key: str, payload: bytes, *, droppable: bool = False) -> None:
-        """Publish ``payload``; reliable (blocking on congestion) unless ``droppable``."""
-        publisher = self._publishers.get((key, droppable))
+    def put(self, key: str, payload: bytes, *, droppable: bool = False,
+            express: bool = False) -> None:
+        """Publish ``payload``; reliable (blocking on congestion) unless ``droppable``.
+
+        ``express`` sends at once instead of batching: lower latency for the control loop's
+        request/reply traffic (Sense → Drive), at some cost in throughput.
+        """
+        publisher = self._publishers.get((key, droppable, express))
         if publisher is None:
             publisher = self._session.declare_publisher(
                 key,
                 congestion_control=(
                     zenoh.CongestionControl.DROP if droppable else zenoh.CongestionControl.BLOCK
                 ),
+                express=express,
             )
-            self._publishers[(key, droppable)] = publisher
+            self._publishers[(key, droppable, express)] = publisher
         publisher.put(payload)
 
     def subscribe(self, keyexpr: str, callback: DataCallback) -> Handle:
@@ -193,7 +200,8 @@ class MemoryTransport:
         self._net = network
         self._handles: list[_MemoryHandle] = []
 
-    def put(self, key: str, payload: bytes, *, droppable: bool = False) -> None:
+    def put(self, key: str, payload: bytes, *, droppable: bool = False,
+            express: bool = False) -> None:
         """Deliver ``payload`` to every matching subscriber, now, on this thread."""
         with self._net.lock:
             targets = [cb for expr, cb in self._net.subscribers if _matches(expr, key)]
