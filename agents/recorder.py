@@ -61,7 +61,8 @@ class Recorder(Agent):
         """Open the file, write the run's metadata, subscribe to everything of the run."""
         self.out.parent.mkdir(parents=True, exist_ok=True)
         metadata = await asyncio.to_thread(run_metadata, self.options)  # runs git: off the loop
-        self._writer = TrafficWriter(self.out, self.options.run, metadata=metadata)
+        self._writer = TrafficWriter(self.out, self.options.run, metadata=metadata,
+                                     library=f"boxpush-recorder/{metadata['version']}")
         self._subscription = self.bus.subscribe_raw("**", self._ingest, capacity=self._inbox)
 
     def _ingest(self, key: str, payload: bytes) -> None:

@@ -1,6 +1,7 @@
 """The recorder's write path against a raw ``mcap`` Writer, on the same payloads, side by side.
 
-    .venv/bin/python benchmarks/recorder.py [--messages 200000] [--reps 5] [--camera-every 0]
+    .venv/bin/python benchmarks/recorder.py [--messages 200000] [--reps 7] [--camera-every 0]
+                                            [--camera-encoding png|rgb8] [--json]
 
 Cases, each writing a real file in a temporary directory and finishing it (summary included):
 
@@ -15,9 +16,12 @@ Cases, each writing a real file in a temporary directory and finishing it (summa
 
 The traffic imitates a run of three robots: per world tick three ``Sense``, three ``Drive``, one
 ``GroundTruth`` and one ``WorldState``, a ``Heartbeat`` of each of seven agents every ten ticks,
-and with ``--camera-every K`` a 200x200 ``CameraFrame`` every K ticks. Payloads are encoded
-before the clock starts. Cases alternate within every repetition (this machine is shared, its
-load drifts); the table shows the median rate and the median of the per-repetition ratios b/a.
+and with ``--camera-every K`` a 200x200 ``CameraFrame`` every K ticks (``--camera-encoding``:
+png, the world's default, or raw rgb8). Payloads are encoded before the clock starts. Cases
+alternate within every repetition. The machine is shared and its load drifts, so the table shows
+the best run of each case (the least disturbed, as ``timeit`` does), the median, and the
+CPU-time rate (all threads of the process: (b) compresses on a second thread, (a) on the
+caller's), with the ratios (b)/(a) of each.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ import statistics
 import sys
 import tempfile
 import time
+import zlib
 from collections.abc import Callable
 from pathlib import Path
 
@@ -50,17 +55,21 @@ def _header(sender: str, seq: int, tick: int) -> m.Header:
     return m.Header(sender=sender, seq=seq, sim_time=tick / 60.0, wall_time=time.time())
 
 
-def _camera_frame(seq: int, tick: int) -> m.CameraFrame:
+def _camera_frame(seq: int, tick: int, encoding: str) -> m.CameraFrame:
     side = 200
     pixels = bytearray(side * side * 3)
     for row in range(60, 100):  # a "box" in the red channel; the rest stays black, as in a run
         start = (row * side + 40 + tick % 50) * 3
         pixels[start:start + 90:3] = b"\xff" * 30
+    # The recorder never decodes an image, so a PNG-sized stand-in will do: signature + deflate.
+    data = b"\x89PNG\r\n\x1a\n" + zlib.compress(pixels, 6) if encoding == "png" else pixels
     return m.CameraFrame(header=_header("world", seq, tick), frame=tick, width=side, height=side,
-                         scale=0.5, data=bytes(pixels))
+                         scale=0.5, encoding="png" if encoding == "png" else "rgb8",
+                         data=bytes(data))
 
 
-def _tick(tick: int, seq: int, camera_every: int) -> list[tuple[str, m.Message]]:
+def _tick(tick: int, seq: int, camera_every: int, encoding: str
+          ) -> list[tuple[str, m.Message]]:
     pose = m.Pose(x=100.0 + tick * 0.01, y=200.0, theta=0.1)
     robots = [m.RobotPose(id=r, x=50.0 * i, y=60.0, theta=0.0) for i, r in enumerate(ROBOTS)]
     out: list[tuple[str, m.Message]] = []
@@ -80,17 +89,18 @@ def _tick(tick: int, seq: int, camera_every: int) -> list[tuple[str, m.Message]]
             header=_header(a, seq, tick), agent=a, kind=a.split("-")[0],
             info={"messages": tick, "state": "ok"})) for a in AGENTS]
     if camera_every and tick % camera_every == 0:
-        out.append((t.CAMERA.key(RUN), _camera_frame(seq, tick)))
+        out.append((t.CAMERA.key(RUN), _camera_frame(seq, tick, encoding)))
     return out
 
 
-def traffic(n: int, camera_every: int) -> Traffic:
+def traffic(n: int, camera_every: int, encoding: str = "png") -> Traffic:
     """``n`` encoded payloads of a three-robot run, in publication order."""
     out: Traffic = []
     tick = 0
     while len(out) < n:
         tick += 1
-        out += [(key, encode(msg), type(msg)) for key, msg in _tick(tick, tick, camera_every)]
+        out += [(key, encode(msg), type(msg))
+                for key, msg in _tick(tick, tick, camera_every, encoding)]
     return out[:n]
 
 
@@ -149,56 +159,80 @@ CASES: dict[str, Callable[[Traffic, Path], None]] = {
 }
 
 
-def rate(case: Callable[[Traffic, Path], None], payloads: Traffic, folder: Path) -> float:
-    """Messages per second of one run of ``case``."""
+def timed(case: Callable[[Traffic, Path], None], payloads: Traffic, folder: Path
+          ) -> tuple[float, float]:
+    """(wall seconds, CPU seconds of the whole process, every thread) of one run of ``case``."""
     path = folder / "out.mcap"
-    start = time.perf_counter()
+    wall, cpu = time.perf_counter(), time.process_time()
     case(payloads, path)
-    elapsed = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     path.unlink(missing_ok=True)
-    return len(payloads) / elapsed
+    return wall, cpu
 
 
-def measure(payloads: Traffic, reps: int) -> dict[str, list[float]]:
-    """Rates of every case, ``reps`` times, cases alternating."""
-    rates: dict[str, list[float]] = {name: [] for name in CASES}
+def measure(payloads: Traffic, reps: int) -> dict[str, list[tuple[float, float]]]:
+    """(wall, CPU) seconds of every case, ``reps`` times, cases alternating."""
+    times: dict[str, list[tuple[float, float]]] = {name: [] for name in CASES}
     with tempfile.TemporaryDirectory() as folder:
         for _ in range(reps):
             for name, case in CASES.items():
-                rates[name].append(rate(case, payloads, Path(folder)))
-    return rates
+                times[name].append(timed(case, payloads, Path(folder)))
+    return times
+
+
+def summarise(times: dict[str, list[tuple[float, float]]], n: int) -> dict[str, object]:
+    """Best-of (least disturbed) and median rates, and the ratios (b)/(a)."""
+    def rates(name: str, which: int) -> list[float]:
+        return [n / t[which] for t in times[name]]
+
+    a, b = "(a) mcap Writer", "(b) recorder ingest"
+    return {
+        "wall_msgs_per_s_best": {k: round(max(rates(k, 0))) for k in times},
+        "wall_msgs_per_s_median": {k: round(statistics.median(rates(k, 0))) for k in times},
+        "cpu_msgs_per_s_best": {k: round(max(rates(k, 1))) for k in times},
+        "ratio_wall_best": round(max(rates(b, 0)) / max(rates(a, 0)), 3),
+        "ratio_wall_median_of_pairs": round(statistics.median(
+            [x / y for x, y in zip(rates(b, 0), rates(a, 0), strict=True)]), 3),
+        "ratio_cpu_best": round(max(rates(b, 1)) / max(rates(a, 1)), 3),
+    }
+
+
+def render(result: dict[str, object]) -> str:
+    """The table."""
+    out = io.StringIO()
+    out.write(f"{result['messages']} messages, {result['megabytes']} MB, "
+              f"camera every {result['camera_every'] or '-'} ticks "
+              f"({result['camera_encoding']}), {result['reps']} reps\n")
+    out.write(f"  {'case':<24} {'best msgs/s':>12} {'median':>12} {'best CPU msgs/s':>16}\n")
+    best, median, cpu = (result[k] for k in ("wall_msgs_per_s_best", "wall_msgs_per_s_median",
+                                               "cpu_msgs_per_s_best"))
+    assert isinstance(best, dict) and isinstance(median, dict) and isinstance(cpu, dict)
+    for name in CASES:
+        out.write(f"  {name:<24} {best[name]:>12,} {median[name]:>12,} {cpu[name]:>16,}\n")
+    out.write(f"  ratio (b)/(a): wall best {result['ratio_wall_best']}, wall median of pairs "
+              f"{result['ratio_wall_median_of_pairs']}, CPU {result['ratio_cpu_best']} "
+              "(target >= 0.8)")
+    return out.getvalue()
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the comparison and print the table (or ``--json``)."""
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
     p.add_argument("--messages", type=int, default=200_000)
-    p.add_argument("--reps", type=int, default=5)
+    p.add_argument("--reps", type=int, default=7)
     p.add_argument("--camera-every", type=int, default=0, help="a CameraFrame every K ticks")
+    p.add_argument("--camera-encoding", choices=["png", "rgb8"], default="png",
+                   help="the world's camera encoding (png by default, as the world's)")
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
-    payloads = traffic(args.messages, args.camera_every)
-    megabytes = sum(len(payload) for _, payload, _ in payloads) / 1e6
-    rates = measure(payloads, args.reps)
-    ratios = [b / a for a, b in zip(rates["(a) mcap Writer"], rates["(b) recorder ingest"],
-                                    strict=True)]
-    result = {
-        "messages": len(payloads), "megabytes": round(megabytes, 1), "reps": args.reps,
-        "camera_every": args.camera_every,
-        "msgs_per_s": {name: round(statistics.median(r)) for name, r in rates.items()},
-        "ratio_b_over_a": round(statistics.median(ratios), 3),
-        "ratios": [round(r, 3) for r in ratios],
+    payloads = traffic(args.messages, args.camera_every, args.camera_encoding)
+    result: dict[str, object] = {
+        "messages": len(payloads), "reps": args.reps, "camera_every": args.camera_every,
+        "camera_encoding": args.camera_encoding,
+        "megabytes": round(sum(len(payload) for _, payload, _ in payloads) / 1e6, 1),
+        **summarise(measure(payloads, args.reps), len(payloads)),
     }
-    out = io.StringIO()
-    if args.json:
-        json.dump(result, out)
-    else:
-        out.write(f"{len(payloads)} messages, {megabytes:.1f} MB, median of {args.reps}\n")
-        for name, value in result["msgs_per_s"].items():  # type: ignore[attr-defined]
-            out.write(f"  {name:<24} {value:>10,} msgs/s\n")
-        out.write(f"  ratio (b)/(a)            {result['ratio_b_over_a']:>10}  "
-                  f"(target >= 0.8; per rep {result['ratios']})")
-    print(out.getvalue())
+    print(json.dumps(result) if args.json else render(result))
     return 0
 
 

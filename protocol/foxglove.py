@@ -1,9 +1,13 @@
-"""Foxglove's well-known schemas, so a recorded log shows pictures and not only JSON trees.
+"""Foxglove's well-known image schemas, so a recorded log shows pictures, not only JSON trees.
 
-Foxglove's Image panel reads ``foxglove.RawImage``; a JSON-encoded message of it carries its
-bytes as base64 (``contentEncoding: base64``), exactly as :class:`~protocol.messages.CameraFrame`
-does, so the conversion only renames fields. The schema below follows the one Foxglove publishes
-(``@foxglove/schemas``, ``RawImage.json``).
+Foxglove's Image panel reads ``foxglove.RawImage`` (raw pixels: a ``rgb8`` frame) and
+``foxglove.CompressedImage`` (a ``png`` frame). Their JSON carries the bytes as standard base64
+(``contentEncoding: base64``, RFC 4648 §4). A :class:`~protocol.messages.CameraFrame`'s JSON
+carries the same bytes as pydantic writes them: *URL-safe* base64 (``-_`` for ``+/``). So the
+conversion renames fields and, rather than encode the bytes again (~0.1-0.2 ms for a raw frame),
+rewrites those two letters in the frame's own base64 text, several times cheaper. The schemas
+follow the ones Foxglove publishes (``@foxglove/schemas``, ``RawImage.json``,
+``CompressedImage.json``).
 """
 
 from __future__ import annotations
@@ -13,46 +17,90 @@ import json
 
 from protocol.messages import CameraFrame
 
-__all__ = ["CAMERA_FRAME_ID", "RAW_IMAGE_SCHEMA", "RAW_IMAGE_SCHEMA_NAME", "raw_image"]
+__all__ = [
+    "CAMERA_FRAME_ID",
+    "COMPRESSED_IMAGE_SCHEMA",
+    "COMPRESSED_IMAGE_SCHEMA_NAME",
+    "RAW_IMAGE_SCHEMA",
+    "RAW_IMAGE_SCHEMA_NAME",
+    "image_message",
+    "image_schema",
+]
 
 RAW_IMAGE_SCHEMA_NAME = "foxglove.RawImage"
+COMPRESSED_IMAGE_SCHEMA_NAME = "foxglove.CompressedImage"
 #: The frame of reference named in every image: the overhead camera.
 CAMERA_FRAME_ID = "camera"
 
 _TIME = {
     "type": "object",
     "title": "time",
+    "description": "Timestamp of image",
     "properties": {
         "sec": {"type": "integer", "minimum": 0},
         "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999},
     },
 }
-
-RAW_IMAGE_SCHEMA: bytes = json.dumps({
-    "title": RAW_IMAGE_SCHEMA_NAME,
-    "description": "A raw image",
-    "type": "object",
-    "properties": {
-        "timestamp": {**_TIME, "description": "Timestamp of image"},
-        "frame_id": {"type": "string", "description": "Frame of reference for the image"},
-        "width": {"type": "integer", "minimum": 0, "description": "Image width"},
-        "height": {"type": "integer", "minimum": 0, "description": "Image height"},
-        "encoding": {"type": "string", "description": "Encoding of the raw image data"},
-        "step": {"type": "integer", "minimum": 0, "description": "Byte length of a single row"},
-        "data": {"type": "string", "contentEncoding": "base64", "description": "Raw image data"},
-    },
-}, sort_keys=True).encode()
+_FRAME_ID = {"type": "string", "description": "Frame of reference for the image"}
 
 
-def raw_image(frame: CameraFrame, stamp_ns: int) -> bytes:
-    """The ``foxglove.RawImage`` JSON of ``frame``, stamped ``stamp_ns`` (ns since the epoch)."""
-    head = json.dumps({
+def _schema(name: str, description: str, properties: dict[str, object]) -> bytes:
+    return json.dumps({
+        "title": name, "description": description, "type": "object",
+        "properties": {"timestamp": _TIME, "frame_id": _FRAME_ID, **properties},
+    }, sort_keys=True).encode()
+
+
+RAW_IMAGE_SCHEMA = _schema(RAW_IMAGE_SCHEMA_NAME, "A raw image", {
+    "width": {"type": "integer", "minimum": 0, "description": "Image width"},
+    "height": {"type": "integer", "minimum": 0, "description": "Image height"},
+    "encoding": {"type": "string", "description": "Encoding of the raw image data"},
+    "step": {"type": "integer", "minimum": 0, "description": "Byte length of a single row"},
+    "data": {"type": "string", "contentEncoding": "base64", "description": "Raw image data"},
+})
+COMPRESSED_IMAGE_SCHEMA = _schema(COMPRESSED_IMAGE_SCHEMA_NAME, "A compressed image", {
+    "data": {"type": "string", "contentEncoding": "base64",
+             "description": "Compressed image data"},
+    "format": {"type": "string", "description": "Image format"},
+})
+
+_DATA_KEY = b'"data":"'
+
+
+def image_schema(frame: CameraFrame) -> tuple[str, bytes]:
+    """The Foxglove schema (name, JSON Schema) that shows ``frame``'s encoding."""
+    if frame.encoding == "png":
+        return COMPRESSED_IMAGE_SCHEMA_NAME, COMPRESSED_IMAGE_SCHEMA
+    return RAW_IMAGE_SCHEMA_NAME, RAW_IMAGE_SCHEMA
+
+
+def _standard_base64(frame: CameraFrame, payload: bytes | None) -> bytes:
+    """The frame's bytes as standard base64, taken from its JSON ``payload`` when possible."""
+    start = payload.find(_DATA_KEY) if payload is not None else -1
+    if payload is not None and start >= 0:
+        # A validated frame has exactly one "data" key, and a raw quote cannot occur inside a
+        # JSON string, so this is the field's value; its length proves it is plain base64.
+        start += len(_DATA_KEY)
+        end = payload.find(b'"', start)
+        text = payload[start:end]
+        if end > 0 and len(text) == 4 * -(-len(frame.data) // 3) and b"\\" not in text:
+            # Two replaces beat bytes.translate ~3x here (memchr-driven scans).
+            return text.replace(b"-", b"+").replace(b"_", b"/")
+    return base64.b64encode(frame.data)
+
+
+def image_message(frame: CameraFrame, stamp_ns: int, payload: bytes | None = None) -> bytes:
+    """The JSON of ``frame`` in :func:`image_schema`'s schema, stamped ``stamp_ns`` (ns since
+    the epoch). ``payload``, the JSON ``frame`` was validated from, saves encoding it again."""
+    fields: dict[str, object] = {
         "timestamp": {"sec": stamp_ns // 1_000_000_000, "nsec": stamp_ns % 1_000_000_000},
         "frame_id": CAMERA_FRAME_ID,
-        "width": frame.width,
-        "height": frame.height,
-        "encoding": frame.encoding,
-        "step": 3 * frame.width,  # rgb8: three bytes a pixel, rows unpadded
-    }).encode()
-    # Splice the base64 in as bytes: a frame is ~0.5 MB and needs no JSON escaping.
-    return head[:-1] + b', "data": "' + base64.b64encode(frame.data) + b'"}'
+    }
+    if frame.encoding == "png":
+        fields["format"] = "png"
+    else:
+        fields.update(width=frame.width, height=frame.height, encoding=frame.encoding,
+                      step=3 * frame.width)  # rgb8: three bytes a pixel, rows unpadded
+    head = json.dumps(fields).encode()
+    # Splice the base64 in as bytes: a raw frame is ~0.5 MB and needs no JSON escaping.
+    return head[:-1] + b', "data": "' + _standard_base64(frame, payload) + b'"}'

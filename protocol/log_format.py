@@ -10,8 +10,10 @@ reads it.
   schemaless JSON. The bytes are kept exactly as received, JSON or not.
 * A payload that fails validation is recorded all the same, on its own key's channel, and
   counted; for a schemaless channel "valid" means well-formed JSON.
-* Channels the recorder derives for Foxglove (the camera as ``foxglove.RawImage``) carry the
-  channel metadata ``boxpush.derived_from = <source key>``; readers skip them by default.
+* Channels the recorder derives for Foxglove carry the channel metadata
+  ``boxpush.derived_from = <source key>``; readers skip them by default. Today: the camera on
+  topic ``/camera``, as ``foxglove.RawImage`` (``rgb8`` frames) or ``foxglove.CompressedImage``
+  (``png`` frames), stamped with the frame's publish time.
 * Metadata ``boxpush`` describes the run (written first); ``boxpush.summary`` holds the final
   counts (written by a clean finish only).
 * Times are ns since the epoch: log time = when the recorder received the message, publish time

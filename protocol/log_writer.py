@@ -20,7 +20,7 @@ from pydantic import ValidationError
 from pydantic_core import SchemaValidator
 
 from protocol.codec import schema_bytes, schema_name
-from protocol.foxglove import RAW_IMAGE_SCHEMA, RAW_IMAGE_SCHEMA_NAME, raw_image
+from protocol.foxglove import image_message, image_schema
 from protocol.log_format import (
     CAMERA_TOPIC,
     CHUNK_SIZE,
@@ -106,7 +106,7 @@ class TrafficWriter:
         self._add = self._mcap.add_message  # bound once: write() is the hot path
         self._channels: dict[str, _Channel] = {}
         self._schemas: dict[str, int] = {}
-        self._camera_channel = 0
+        self._image_channels: dict[str, int] = {}  # Foxglove schema name → derived channel
         self._overflow = 0
         if metadata is not None:
             self._mcap.add_metadata(RUN_METADATA, dict(metadata))
@@ -119,19 +119,21 @@ class TrafficWriter:
         if channel is None:
             self._overflow += 1
             return False
-        if channel.validator is None:
+        validator = channel.validator
+        if validator is None:
             return self._write_schemaless(channel, payload, log_time)
         try:
-            msg: Message = channel.validator.validate_json(payload)
+            msg: Message = validator.validate_json(payload)
         except ValidationError:
             return self._write_invalid(channel, payload, log_time)
         header = msg.header
         wall = header.wall_time
+        # log_format.wall_time_ns's rule, inlined: this line runs for every message.
         publish = int(wall * 1e9) if 0.0 < wall < _MAX_WALL_S else log_time
         channel.valid += 1
         self._add(channel.id, log_time, publish, header.seq, payload)
         if channel.camera:
-            self._write_camera(channel, msg, log_time, publish)
+            self._write_camera(channel, msg, payload, log_time, publish)
         return True
 
     # --- the slow paths --------------------------------------------------------------------
@@ -152,16 +154,19 @@ class TrafficWriter:
         self._mcap.add_message(channel.id, log_time, publish, sequence, payload)
         return True
 
-    def _write_camera(self, channel: _Channel, frame: Message, log_time: int,
+    def _write_camera(self, channel: _Channel, frame: Message, payload: bytes, log_time: int,
                       publish: int) -> None:
         assert isinstance(frame, CameraFrame)
-        if not self._camera_channel:
-            schema = self._mcap.register_schema(RAW_IMAGE_SCHEMA_NAME, SCHEMA_ENCODING,
-                                                RAW_IMAGE_SCHEMA)
-            self._camera_channel = self._mcap.register_channel(
-                CAMERA_TOPIC, MESSAGE_ENCODING, schema, {DERIVED_FROM: channel.key})
-        self._mcap.add_message(self._camera_channel, log_time, publish, frame.header.seq,
-                               raw_image(frame, publish))
+        name, schema = image_schema(frame)
+        image_channel = self._image_channels.get(name)
+        if image_channel is None:
+            # One derived channel per image schema, all on CAMERA_TOPIC: a run's frames share
+            # one encoding, so in practice the topic has a single schema.
+            schema_id = self._mcap.register_schema(name, SCHEMA_ENCODING, schema)
+            image_channel = self._image_channels[name] = self._mcap.register_channel(
+                CAMERA_TOPIC, MESSAGE_ENCODING, schema_id, {DERIVED_FROM: channel.key})
+        self._add(image_channel, log_time, publish, frame.header.seq,
+                  image_message(frame, publish, payload))
 
     def _open(self, key: str) -> _Channel | None:
         """Register the channel of a key seen for the first time (None when over the cap)."""

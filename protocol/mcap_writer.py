@@ -1,14 +1,16 @@
 """A chunked, zstd-compressed MCAP writer built for a recorder's hot path.
 
 Why not ``mcap.writer.Writer``: its ``add_message`` builds a record object and writes it field by
-field (~3.5 µs a message) and compresses every chunk on the caller's thread, so a recorder that
-also validates each payload (~2-4 µs with pydantic) could not get near the raw writer's rate
-(measured: 0.36x; ``benchmarks/recorder.py``). Here a message is one ``struct.pack`` appended to
-the open chunk, and closed chunks are compressed and written by one background thread
-(zstandard releases the GIL while it compresses). Every other record is encoded by
-``mcap.records`` itself, and the layout is the library's: a data section of Schema, Channel and
-Metadata records and zstd Chunks (each followed by its MessageIndex records), then a summary
-(schemas, channels, statistics, chunk and metadata indexes, summary offsets) and the footer.
+field, ~3.7 µs a message, and compresses every chunk on the caller's thread. A recorder also
+validates every payload (pydantic, ~3.5 µs: as much as that whole writer), so on top of it the
+recorder would run at ~0.5x the raw writer's rate (measured: 0.36-0.5x). Here a message is one
+``struct.pack`` appended to the open chunk (~0.7 µs), and closed chunks are CRC'd, compressed and
+written by one background thread (zlib and zstandard release the GIL), which keeps the loop's
+thread free of the per-byte work: +50% wall-clock throughput on camera-heavy traffic
+(``benchmarks/recorder.py``). Every other record is encoded by ``mcap.records`` itself, and the
+layout is the library's: a data section of Schema, Channel and Metadata records and zstd Chunks
+(each followed by its MessageIndex records), then a summary (schemas, channels, statistics,
+chunk and metadata indexes, summary offsets) and the footer.
 
 Chunks: a message joins the open chunk unless that would make the chunk larger than
 ``chunk_size`` (uncompressed), so no chunk exceeds it except one that holds a single larger
@@ -62,8 +64,9 @@ ZSTD_LEVEL = 3
 # A message record: opcode, record length, channel id, sequence, log time, publish time.
 _pack_message = struct.Struct("<BQHIQQ").pack
 _MESSAGE_FIELDS = 2 + 4 + 8 + 8
-_MESSAGE_OVERHEAD = 1 + 8 + _MESSAGE_FIELDS
-_NO_TIME = 2**64 - 1  # a chunk's start before its first message
+_RECORD_HEAD = 1 + 8  # opcode, record length
+_MESSAGE_OVERHEAD = _RECORD_HEAD + _MESSAGE_FIELDS
+_OP_MESSAGE = int(Opcode.MESSAGE)  # a plain int: an enum member is slower to look up and pack
 _MAX_ID = 0xFFFF  # channel and schema ids are uint16
 
 
@@ -85,14 +88,14 @@ class WriterStatistics:
 class _OpenChunk:
     """The chunk being filled: message records and, per channel, flat (log time, offset) pairs.
 
-    ``messages`` is filled in when the chunk closes.
+    ``messages`` and the time span are filled in when the chunk closes.
     """
 
     data: bytearray = field(default_factory=bytearray)
     index: dict[int, list[int]] = field(default_factory=dict)
-    start: int = _NO_TIME
-    end: int = 0
     messages: int = 0
+    start: int = 0
+    end: int = 0
 
 
 def _count(chunk: _OpenChunk) -> int:
@@ -165,13 +168,15 @@ class _Sink(threading.Thread):
             offsets[channel_id] = at
             indexes.append(_message_index(channel_id, pairs))
             at += len(indexes[-1])
-        self.chunk_indexes.append(ChunkIndex(
+        index = ChunkIndex(
             message_start_time=chunk.start, message_end_time=chunk.end,
             chunk_start_offset=self.offset, chunk_length=len(record),
             message_index_offsets=offsets, message_index_length=at - self.offset - len(record),
             compression="zstd", compressed_size=len(compressed),
-            uncompressed_size=len(chunk.data)))
+            uncompressed_size=len(chunk.data))
         self._emit(record + b"".join(indexes))
+        # Counted once in the file: statistics() reads these from the other thread.
+        self.chunk_indexes.append(index)
         self.messages += chunk.messages
 
     def _emit(self, data: bytes) -> None:
@@ -240,30 +245,27 @@ class McapWriter:
                     data: bytes) -> None:
         """Append one message to the open chunk (times in ns; ``sequence`` wraps at 2**32).
 
-        The hot path: per-message bookkeeping is only the index pair and the chunk's time span;
-        counts are derived from the index when the chunk closes.
+        The hot path: per message, only the record and its index pair; counts and the chunk's
+        time span are derived from the index when the chunk closes.
         """
         if self._finished:
             raise McapWriterError("the MCAP file is already finished")
         chunk = self._chunk
         buf = chunk.data
         offset = len(buf)
-        if offset and offset + _MESSAGE_OVERHEAD + len(data) > self._chunk_size:
+        size = _MESSAGE_OVERHEAD + len(data)
+        if offset and offset + size > self._chunk_size:
             self.close_chunk()
-            chunk, offset = self._chunk, 0
-            buf = chunk.data
+            chunk = self._chunk
+            buf, offset = chunk.data, 0
         pairs = chunk.index.get(channel_id)
         if pairs is None:
             pairs = chunk.index[channel_id] = []
         pairs += (log_time, offset)
-        buf += _pack_message(Opcode.MESSAGE, _MESSAGE_FIELDS + len(data), channel_id,
-                             sequence & 0xFFFFFFFF, log_time, publish_time)
+        buf += _pack_message(_OP_MESSAGE, size - _RECORD_HEAD, channel_id, sequence & 0xFFFFFFFF,
+                             log_time, publish_time)
         buf += data
-        if log_time < chunk.start:
-            chunk.start = log_time
-        if log_time > chunk.end:
-            chunk.end = log_time
-        if len(buf) > self._chunk_size:
+        if size > self._chunk_size:
             self.close_chunk()  # one oversized message: a chunk of its own, out at once
 
     def close_chunk(self) -> None:
@@ -274,6 +276,8 @@ class McapWriter:
         for channel_id, pairs in chunk.index.items():
             self._counts[channel_id] += len(pairs) // 2
         chunk.messages = _count(chunk)
+        chunk.start = min(min(pairs[0::2]) for pairs in chunk.index.values())
+        chunk.end = max(max(pairs[0::2]) for pairs in chunk.index.values())
         if not self._messages:
             self._start, self._end = chunk.start, chunk.end
         self._start, self._end = min(self._start, chunk.start), max(self._end, chunk.end)

@@ -6,16 +6,35 @@
 * ``zenoh_session``: a raw zenoh client session to that router.
 
 Add fixtures here that more than one test module needs; keep module-specific ones local.
+
+Import path: pytest puts ``tests/`` on ``sys.path`` for this file (that is how test modules can
+``from support import ...``). With only ``tests/`` there, ``tests/agents/learner`` would make
+``agents.learner`` a namespace package and hide the real one (the editable install's finder
+comes after ``sys.path``), so the repository root goes on the path too, as
+``python -m pytest`` (the CI's command) does anyway: a real package beats a namespace portion.
 """
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 import zenoh
-from support import Processes, free_endpoint, kill_group, open_session, start_router, stop
+
+_ROOT = str(Path(__file__).resolve().parents[1])
+if _ROOT not in sys.path:
+    sys.path.append(_ROOT)
+
+from support import (  # noqa: E402 - only once the root is on sys.path
+    Processes,
+    free_endpoint,
+    kill_group,
+    open_session,
+    start_router,
+    stop,
+)
 
 
 @pytest.fixture

@@ -1,8 +1,8 @@
 """Helpers for tests that run real processes over a real zenoh router on loopback.
 
 Plain functions (fixtures wrapping them live in ``tests/conftest.py``); import them as
-``from support import ...`` (pytest puts ``tests/`` on ``sys.path`` for its conftest). Every wait
-here waits for an event (a line on stdout, a liveliness token, a sample) with a deadline;
+``from support import ...`` (pytest puts ``tests/`` on ``sys.path`` for the conftest). Every
+wait here waits for an event (a line on stdout, a liveliness token, a sample) with a deadline;
 nothing sleeps. Every process is started in its own session (``start_new_session=True``) so it
 can be signalled, and killed as a group, without touching the test runner.
 """

@@ -1,5 +1,5 @@
-"""The recorder as a real process behind a real router: SIGTERM finishes the file, SIGKILL loses
-at most the open chunk.
+"""The recorder as a real process behind a real router: SIGTERM or SIGINT finishes the file,
+SIGKILL loses at most the open chunk.
 
 Traffic comes from a raw zenoh session (not the Bus): the recorder must take bytes as they are.
 Zenoh keeps the order of one session's samples, so the invalid payloads are sent last and "the
@@ -15,6 +15,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import pytest
 import zenoh
 from mcap.reader import make_reader
 from support import Processes, stop, wait_for_sample, wait_for_token
@@ -75,8 +76,10 @@ def count(info: dict[str, object], name: str) -> int:
     return value
 
 
-def test_sigterm_finishes_a_complete_log(processes: Processes, zenoh_session: zenoh.Session,
-                                         tmp_path: Path) -> None:
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_a_stop_signal_finishes_a_complete_log(processes: Processes,
+                                               zenoh_session: zenoh.Session, tmp_path: Path,
+                                               sig: signal.Signals) -> None:
     out = tmp_path / "run.mcap"
     recorder = start_recorder(processes, zenoh_session, out)
     send = Sender(zenoh_session)
@@ -98,7 +101,7 @@ def test_sigterm_finishes_a_complete_log(processes: Processes, zenoh_session: ze
         send.raw(key, payload)
     wait_for_info(zenoh_session, lambda info: count(info, "invalid") >= len(bad))
 
-    assert stop(recorder, signal.SIGTERM) == 0, processes.log("recorder")
+    assert stop(recorder, sig) == 0, processes.log("recorder")
 
     with out.open("rb") as f:
         reader = make_reader(f, validate_crcs=True)

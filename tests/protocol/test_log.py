@@ -13,13 +13,14 @@ from pathlib import Path
 import pytest
 from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
-from mcap.records import Chunk, Message
+from mcap.records import Channel, Chunk, Message, Schema
 from mcap.stream_reader import breakup_chunk
 
 import protocol.log as log_module
 from agents.inspect import inspect_file
 from protocol import log_writer
 from protocol.codec import DecodeError, encode, schema_bytes
+from protocol.foxglove import image_message
 from protocol.log import (
     CAMERA_TOPIC,
     DERIVED_FROM,
@@ -202,26 +203,29 @@ def test_too_many_keys_overflow_is_counted(tmp_path: Path, monkeypatch: pytest.M
 # --- Foxglove camera -----------------------------------------------------------------------
 
 
-def camera_frame(seq: int) -> CameraFrame:
-    pixels = bytes(range(4 * 3 * 3))  # 4 wide, 3 high, rgb8
-    frame = CameraFrame(frame=seq, width=4, height=3, scale=0.01, data=pixels)
+def camera_frame(seq: int, encoding: str = "rgb8") -> CameraFrame:
+    """A tiny frame whose base64 is URL-safe-specific ("-_-_"): 4 x 3 rgb8, or "png" bytes."""
+    data = b"\xfb\xff\xbf" * 4 * 3 if encoding == "rgb8" else b"\x89PNG\xfb\xff\xbf!"
+    frame = CameraFrame(frame=seq, width=4, height=3, scale=0.01, encoding=encoding, data=data)
     result = stamped(frame, seq)
     assert isinstance(result, CameraFrame)
     return result
 
 
-def test_camera_frames_are_also_written_as_foxglove_raw_images(tmp_path: Path) -> None:
+def logged_image(path: Path) -> tuple[Schema, Channel, Message]:
+    """The one message on the derived camera topic, with its schema and channel."""
+    with path.open("rb") as f:
+        [(schema, channel, message)] = make_reader(f).iter_messages(topics=[CAMERA_TOPIC])
+    assert schema is not None
+    return schema, channel, message
+
+
+def test_rgb8_camera_frames_are_also_written_as_foxglove_raw_images(tmp_path: Path) -> None:
     path = tmp_path / "c.mcap"
     frame = camera_frame(3)
     write(path, [(CAMERA.key(RUN), encode(frame))])
-    with path.open("rb") as f:
-        reader = make_reader(f)
-        summary = reader.get_summary()
-        images = [(s, c, m) for s, c, m in reader.iter_messages(topics=[CAMERA_TOPIC])]
-    assert summary is not None
-    [(schema, channel, message)] = images
-    assert schema is not None and schema.name == "foxglove.RawImage"
-    assert schema.encoding == "jsonschema"
+    schema, channel, message = logged_image(path)
+    assert (schema.name, schema.encoding) == ("foxglove.RawImage", "jsonschema")
     assert json.loads(schema.data)["properties"]["data"]["contentEncoding"] == "base64"
     assert channel.message_encoding == "json"
     assert channel.metadata == {DERIVED_FROM: CAMERA.key(RUN)}
@@ -230,8 +234,35 @@ def test_camera_frames_are_also_written_as_foxglove_raw_images(tmp_path: Path) -
     assert image["timestamp"] == {"sec": stamp // 10**9, "nsec": stamp % 10**9}
     assert (image["width"], image["height"], image["step"]) == (4, 3, 12)
     assert image["encoding"] == "rgb8" and isinstance(image["frame_id"], str)
-    assert base64.b64decode(image["data"]) == frame.data
+    assert image["data"] == base64.b64encode(frame.data).decode()  # standard, not URL-safe
     assert message.log_time == T0 and message.publish_time == stamp
+
+
+def test_png_camera_frames_are_also_written_as_foxglove_compressed_images(
+        tmp_path: Path) -> None:
+    path = tmp_path / "p.mcap"
+    frame = camera_frame(4, "png")
+    write(path, [(CAMERA.key(RUN), encode(frame))])
+    schema, channel, message = logged_image(path)
+    assert schema.name == "foxglove.CompressedImage"
+    assert set(json.loads(schema.data)["properties"]) == {"timestamp", "frame_id", "data",
+                                                          "format"}
+    assert channel.metadata == {DERIVED_FROM: CAMERA.key(RUN)}
+    image = json.loads(message.data)
+    assert image["format"] == "png" and "width" not in image
+    assert image["data"] == base64.b64encode(frame.data).decode()
+
+
+@pytest.mark.parametrize("size", [1, 2, 3, 4, 5])
+@pytest.mark.parametrize("encoding", ["rgb8", "png"])
+def test_image_data_is_standard_base64_with_or_without_the_payload(size: int,
+                                                                  encoding: str) -> None:
+    data = (b"\xfb\xff\xbf" * size)[: size if encoding == "png" else 3 * size]
+    frame = CameraFrame(frame=1, width=size, height=1, scale=1.0, encoding=encoding, data=data)
+    for payload in (encode(frame), None, encode(frame).replace(b'"data":"', b'"data" : "')):
+        image = json.loads(image_message(frame, 5, payload))
+        assert image["data"] == base64.b64encode(frame.data).decode()
+        assert image["timestamp"] == {"sec": 0, "nsec": 5}
 
 
 def test_iter_messages_skips_derived_channels_unless_asked(tmp_path: Path) -> None:
