@@ -16,6 +16,9 @@
   motor's force-speed line -- which caps the box's speed (Coulomb friction alone would not).
 
 Deterministic: no clock, no global random state; same scenario and commands, same floats.
+
+The pymunk objects are built by :mod:`world.scene`; the readings returned are in
+:mod:`world.readings` (every name of ``__all__`` is importable from here too).
 """
 
 from __future__ import annotations
@@ -30,7 +33,17 @@ import pymunk
 from pymunk import Vec2d
 
 from world.geometry import feasible, perimeter_point, robot_positions
+from world.readings import (
+    BoxState,
+    ObstacleReading,
+    RobotSighting,
+    RobotState,
+    SenseReading,
+    Snapshot,
+    WallReading,
+)
 from world.scenario import Goal, GoalEvent, GoalTarget, Pose, ResolvedScenario, effective_goal
+from world.scene import OBSTACLE_TYPE, ROBOT_TYPE, WALL_TYPE, Scene, build_scene
 
 __all__ = [
     "BoxState", "Drive", "ObstacleReading", "Push", "RobotSighting", "RobotState", "Scene",
@@ -39,22 +52,14 @@ __all__ = [
 
 # Tuned constants (arena units are cm, so forces are in kg cm / s^2).
 GRAVITY = 981.0  # cm/s^2: turns the scenario's mass and mu into a friction force
-ROBOT_MASS = 2.0  # kg; a small mobile base
-# Traction of a robot's drive: 500 cm/s^2 for a 2 kg robot, a fifth of the default box's sliding
-# friction, so even three robots bumping into the box cannot slide it -- only a Push does.
-DRIVE_FORCE = 1000.0
-TURN_RATE = 2.0 * math.pi  # rad/s; a robot turns to face its motion within half a second
 CREEP_SPEED = 0.05  # units/s; a box slower than this (also at its rim) is at rest
 TRACK_TIME = 0.1  # s; a pushing robot closes its offset from the standing point in about this
 CONTACT_TOLERANCE = 3.0  # units; a Push only counts this close to its standing point
 TOUCH_TOLERANCE = 1.0  # units; beyond pymunk's collision slop (0.1), so resting contact counts
-WALL_RADIUS = 5.0  # units; thick enough that nothing tunnels, placed outside the arena
-SURFACE_FRICTION = 0.4  # between bodies (robot on box, box on wall), not the floor
 ODOMETRY_SIGMA_XY = 0.5  # units; a few wheel-slip millimetres per reading
 ODOMETRY_SIGMA_THETA = 0.01  # rad; about half a degree
 _ODOMETRY_STREAM = 0x0D0  # salts the odometry seed so its noise is independent of resolve()'s
 _WALLS = ("west", "east", "south", "north")
-_ROBOT, _WALL, _OBSTACLE, _BOX = 1, 2, 3, 4  # pymunk collision types
 
 
 @dataclass(frozen=True)
@@ -85,190 +90,6 @@ class Push:
 Command = Drive | Push
 
 
-@dataclass(frozen=True)
-class BoxState:
-    """The box's true pose and velocity (world frame)."""
-
-    x: float
-    y: float
-    theta: float
-    vx: float
-    vy: float
-    omega: float
-
-
-@dataclass(frozen=True)
-class RobotState:
-    """A robot's true pose and velocity, and how its last Push fared.
-
-    ``in_contact``: it stands within ``CONTACT_TOLERANCE`` of its Push's standing point (False
-    when its last command was not a Push); ``push_applied``: a push force acted this tick.
-    """
-
-    id: str
-    x: float
-    y: float
-    theta: float
-    vx: float
-    vy: float
-    in_contact: bool
-    push_applied: bool
-
-
-@dataclass(frozen=True)
-class Snapshot:
-    """Ground truth after a tick: the effective goal and whether the task is complete."""
-
-    tick: int
-    sim_time: float
-    box: BoxState
-    robots: tuple[RobotState, ...]
-    goal: Goal
-    complete: bool
-
-
-@dataclass(frozen=True)
-class RobotSighting:
-    """Another robot within sensor range: its id, true position and surface distance."""
-
-    id: str
-    x: float
-    y: float
-    distance: float
-
-
-@dataclass(frozen=True)
-class WallReading:
-    """Distance from the robot's centre to a wall (``west`` x=0, ``south`` y=0, ...)."""
-
-    wall: str
-    distance: float
-
-
-@dataclass(frozen=True)
-class ObstacleReading:
-    """An obstacle within range: index in the scenario, its rectangle, its distance."""
-
-    index: int
-    x: float
-    y: float
-    width: float
-    height: float
-    angle: float
-    distance: float
-
-
-@dataclass(frozen=True)
-class SenseReading:
-    """What one robot's own sensors report; distances are from the robot's centre.
-
-    ``pose`` is odometry (truth plus seeded gaussian noise of ``ODOMETRY_SIGMA_*``, the same for
-    the same tick); ``box`` is the box's world pose only when its nearest point is within
-    ``sensor_range``; ``bumped``: it touched a wall, an obstacle or a robot during the last tick.
-    """
-
-    robot: str
-    tick: int
-    sim_time: float
-    pose: Pose
-    vx: float
-    vy: float
-    box: Pose | None
-    robots: tuple[RobotSighting, ...]
-    walls: tuple[WallReading, ...]
-    obstacles: tuple[ObstacleReading, ...]
-    touching_box: bool
-    bumped: bool
-
-
-@dataclass
-class Scene:
-    """The pymunk objects of one world, always built in the same order (so, deterministically)."""
-
-    space: pymunk.Space
-    box: pymunk.Body
-    box_shape: pymunk.Poly
-    floor_pivot: pymunk.PivotJoint
-    floor_gear: pymunk.GearJoint
-    robots: tuple[pymunk.Body, ...]
-    robot_shapes: tuple[pymunk.Circle, ...]
-    controls: tuple[pymunk.Body, ...]
-    obstacle_shapes: tuple[pymunk.Poly, ...]
-
-
-def build_scene(resolved: ResolvedScenario) -> Scene:
-    """Build the space: walls, obstacles, the box with floor friction, robots with drives."""
-    s = resolved.scenario
-    space = pymunk.Space()  # no gravity: a top-down floor
-    _add_walls(space, s.world.size)
-    obstacles = tuple(_add_obstacle(space, o.center, o.size, math.radians(o.angle))
-                      for o in s.obstacles)
-    box, box_shape = _add_box(space, s.box.size, s.box.mass, resolved.box_pose)
-    pivot, gear = _add_floor_friction(space, box)
-    parts = [_add_robot(space, s.robots.radius, pose) for pose in resolved.robot_poses]
-    return Scene(space, box, box_shape, pivot, gear, tuple(p[0] for p in parts),
-                 tuple(p[1] for p in parts), tuple(p[2] for p in parts), obstacles)
-
-
-def _add_walls(space: pymunk.Space, size: tuple[float, float]) -> None:
-    w, h, r = size[0], size[1], WALL_RADIUS
-    ends = [((-r, -r), (-r, h + r)), ((w + r, -r), (w + r, h + r)),
-            ((-r, -r), (w + r, -r)), ((-r, h + r), (w + r, h + r))]
-    for a, b in ends:  # a segment's radius inflates it, so offset it to put its face on the edge
-        shape = pymunk.Segment(space.static_body, a, b, r)
-        shape.friction, shape.collision_type = SURFACE_FRICTION, _WALL
-        space.add(shape)
-
-
-def _rect_vertices(size: tuple[float, float], angle: float = 0.0) -> list[Vec2d]:
-    hw, hh = size[0] / 2.0, size[1] / 2.0
-    return [Vec2d(x, y).rotated(angle) for x, y in ((hw, hh), (-hw, hh), (-hw, -hh), (hw, -hh))]
-
-
-def _add_obstacle(space: pymunk.Space, center: tuple[float, float], size: tuple[float, float],
-                  angle: float) -> pymunk.Poly:
-    vertices = [Vec2d(*center) + v for v in _rect_vertices(size, angle)]
-    shape = pymunk.Poly(space.static_body, vertices)
-    shape.friction, shape.collision_type = SURFACE_FRICTION, _OBSTACLE
-    space.add(shape)
-    return shape
-
-
-def _add_box(space: pymunk.Space, size: tuple[float, float], mass: float,
-             pose: Pose) -> tuple[pymunk.Body, pymunk.Poly]:
-    body = pymunk.Body()
-    body.position, body.angle = (pose.x, pose.y), pose.theta
-    shape = pymunk.Poly(body, _rect_vertices(size))
-    shape.mass, shape.friction, shape.collision_type = mass, SURFACE_FRICTION, _BOX
-    space.add(body, shape)
-    return body, shape
-
-
-def _add_floor_friction(space: pymunk.Space,
-                        box: pymunk.Body) -> tuple[pymunk.PivotJoint, pymunk.GearJoint]:
-    pivot = pymunk.PivotJoint(space.static_body, box, (0, 0), (0, 0))
-    gear = pymunk.GearJoint(space.static_body, box, 0.0, 1.0)
-    for joint in (pivot, gear):
-        joint.max_bias = 0.0  # never pull the box back: only resist its motion, like friction
-    space.add(pivot, gear)
-    return pivot, gear
-
-
-def _add_robot(space: pymunk.Space, radius: float,
-               pose: Pose) -> tuple[pymunk.Body, pymunk.Circle, pymunk.Body]:
-    body = pymunk.Body()
-    body.position, body.angle = (pose.x, pose.y), pose.theta
-    shape = pymunk.Circle(body, radius)
-    shape.mass, shape.friction, shape.collision_type = ROBOT_MASS, SURFACE_FRICTION, _ROBOT
-    control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-    control.position, control.angle = body.position, body.angle
-    pivot = pymunk.PivotJoint(control, body, (0, 0), (0, 0))
-    pivot.max_bias, pivot.max_force = 0.0, DRIVE_FORCE  # velocity servo with limited traction
-    gear = pymunk.GearJoint(control, body, 0.0, 1.0)
-    gear.error_bias, gear.max_bias = 0.0, TURN_RATE  # turn to the set heading at TURN_RATE
-    gear.max_force = DRIVE_FORCE * radius  # the same traction, at the rim
-    space.add(body, shape, control, pivot, gear)
-    return body, shape, control
 
 
 def mean_footprint_radius(size: tuple[float, float]) -> float:
@@ -322,8 +143,8 @@ class World:
         self._footprint = mean_footprint_radius(s.box.size)
         self._spin_friction = self._friction * self._footprint
         self._limits = (math.inf, math.inf)
-        for other in (_WALL, _OBSTACLE, _ROBOT):
-            self._scene.space.on_collision(_ROBOT, other, pre_solve=self._on_bump)
+        for other in (WALL_TYPE, OBSTACLE_TYPE, ROBOT_TYPE):
+            self._scene.space.on_collision(ROBOT_TYPE, other, pre_solve=self._on_bump)
 
     @property
     def resolved(self) -> ResolvedScenario:
