@@ -208,11 +208,11 @@ def _check_agent(s: Scenario, key: str, agent: str) -> None:
 T = TypeVar("T")
 
 
-def _sample(s: Scenario, key: str, what: str, propose: Callable[[], T],
+def _sample(s: Scenario, key: str, what: str, propose: Callable[[], T | None],
             ok: Callable[[T], bool]) -> T:
     for _ in range(Defaults.PLACEMENT_TRIES):
         candidate = propose()
-        if ok(candidate):
+        if candidate is not None and ok(candidate):
             return candidate
     _fail(s, key, f"could not place {what} clear of walls, obstacles and other bodies in "
           f"{Defaults.PLACEMENT_TRIES} random tries; make room or give a pose")
@@ -222,10 +222,12 @@ def draw_box(s: Scenario, rng: np.random.Generator, robots: Sequence[Pose]) -> P
     """Draw the box's pose clear of the walls, the obstacles and the given ``robots``."""
     (w, h), (ww, wh), c = s.box.size, s.world.size, Defaults.PLACEMENT_CLEARANCE
 
-    def propose() -> Pose:
+    def propose() -> Pose | None:
         angle = float(rng.uniform(-math.pi, math.pi))
         ex = (abs(math.cos(angle)) * w + abs(math.sin(angle)) * h) / 2 + c  # rotated half-extents
         ey = (abs(math.sin(angle)) * w + abs(math.cos(angle)) * h) / 2 + c
+        if 2 * ex > ww or 2 * ey > wh:
+            return None  # at this angle the box does not fit between the walls at all
         return Pose(float(rng.uniform(ex, ww - ex)), float(rng.uniform(ey, wh - ey)), angle)
 
     return _sample(s, "box.pose", "the box", propose,

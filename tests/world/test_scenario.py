@@ -229,3 +229,10 @@ def test_public_names_exist_and_are_documented() -> None:
     import world.scenario as module
     for name in module.__all__:
         assert getattr(module, name).__doc__, name
+
+
+def test_a_box_too_big_to_draw_is_a_scenario_error() -> None:
+    from world.scenario import ScenarioError, parse_scenario, resolve
+
+    with pytest.raises(ScenarioError, match=r"<string>: (box|goal)\.pose: could not place"):
+        resolve(parse_scenario("[box]\nsize = [300, 300]\n"))
