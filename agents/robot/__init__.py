@@ -1,10 +1,18 @@
 """The robot agent: wander, find the box, elect a leader, navigate and push (§V).
 
-Modules: :mod:`~agents.robot.agent` wires the bus; :mod:`~agents.robot.params` holds every
-number; :mod:`~agents.robot.wander`, :mod:`~agents.robot.election`,
-:mod:`~agents.robot.member` and :mod:`~agents.robot.leader` are the behaviours;
-:mod:`~agents.robot.paths`, :mod:`~agents.robot.navigate` and :mod:`~agents.robot.motion` plan
-and steer; :mod:`~agents.robot.strategy` is the leader's arithmetic (state, reward, fallback).
+Modules, one job each:
+
+* :mod:`~agents.robot.agent` — the :class:`RobotAgent`: bus wiring and the per-tick decision;
+* :mod:`~agents.robot.params` — every number (body from the scenario, behaviour defaults);
+* :mod:`~agents.robot.beliefs` — box, goal and obstacle estimates merged from all sources;
+* :mod:`~agents.robot.wander` — the random search;
+* :mod:`~agents.robot.election`, :mod:`~agents.robot.team`, :mod:`~agents.robot.leadership` —
+  who leads, who is alive, failover and fencing;
+* :mod:`~agents.robot.leader` — the leader's rounds; :mod:`~agents.robot.strategy` — its
+  arithmetic (state, reward, goal test, fallback, perturbation);
+* :mod:`~agents.robot.member` — a robot's own part of a round (Ready, Push, Blocked);
+* :mod:`~agents.robot.paths`, :mod:`~agents.robot.navigate`, :mod:`~agents.robot.motion` —
+  planning around the box and obstacles, and steering.
 """
 
 from agents.robot.agent import RobotAgent

@@ -49,7 +49,9 @@ class Beliefs:
 
     def on_world_state(self, ws: WorldState, wall: float) -> None:
         """A vision estimate (kept even when stale: it still names the goal and obstacles)."""
-        self.world, self.vision_wall = ws, wall
+        self.world = ws
+        if ws.box is not None and not ws.stale:
+            self.vision_wall = wall  # when vision last knew where the box is
         self.sim_time = max(self.sim_time, ws.header.sim_time)
         for o in ws.obstacles:
             self._obstacles[(o.x, o.y, o.width, o.height)] = o

@@ -124,10 +124,6 @@ class Election:
         if term == self.term and sender == self.leader:
             self._heard_at = self._clock()
 
-    def become(self, term: int, now_sim: float) -> None:
-        """Lead ``term`` (tests and the failover path)."""
-        self._become(term, now_sim)
-
     def _become(self, term: int, now_sim: float) -> None:
         self.term, self.leader = term, self.me
         self._leader_claim = claim_key(self.my_claim(now_sim), self.me)

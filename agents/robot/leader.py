@@ -5,9 +5,11 @@ silent or gone, the leader's fallback) → ``Command`` → ``Ready`` from every 
 ``Begin`` → push for ``duration`` → settle → ``Experience`` → the next round. ``Begin`` is sent
 only once the Ready of every robot assigned in *this* round's Command has arrived. A ``Blocked``,
 a lost team-mate or the assemble timeout re-plans under a new round number; after
-``fallback_after_failures`` failed rounds in a row the leader plans itself, avoiding the contact
-points that were blocked. Stagnation (the box barely moved over the last few pushes) is passed
-on as ``StrategyRequest.stagnant``; an unchanged answer is then perturbed here.
+``fallback_after_failures`` failed rounds in a row (or with a team of one, which the learner does
+not plan for) the leader plans itself, avoiding the contact points that were blocked.
+Stagnation (the box barely moved over the last few pushes) is passed on as
+``StrategyRequest.stagnant``; an unchanged answer is then perturbed here, and a stagnation
+that lasts ``stagnant_takeover`` rounds gets one round of the leader's own plan.
 
 Timers: round timing counts sim time (from the agent's latest Sense/WorldState); the Advice
 timeout counts wall time (it detects a hung learner). The coordinator never waits: the agent
@@ -23,7 +25,7 @@ from typing import Literal
 
 import numpy as np
 
-from agents.robot import strategy
+from agents.robot import plans, strategy
 from agents.robot.params import Params
 from agents.robot.paths import Point
 from protocol.messages import (
@@ -71,6 +73,7 @@ class _Round:
     ready: set[str] = field(default_factory=set)
     before: Pose | None = None
     started: float = 0.0
+    duration: float = 1.0
     push_end: float = 0.0
     asked_at: float = 0.0
     attempts: int = 0
@@ -92,7 +95,7 @@ class Coordinator:
         self._now, self._clock = clocks
         self._rng = rng
         self._round = _Round(first_round - 1, goal or GoalPose(x=0.0, y=0.0))
-        self._since = 0.0
+        self._since = self._now()  # a round starts on an estimate made after this sim time
         self._latest: Observation | None = None
         self._failures = 0
         self._blocked_betas: list[float] = []
@@ -148,19 +151,18 @@ class Coordinator:
         if self.phase != "advice" or (msg.term, msg.round) != (self.term, self.round):
             return
         self._unresponsive = False
-        team = self._team()
+        team, obs = self._team(), self._latest
         assignments = [a for a in msg.assignments if a.robot in team]
-        if not assignments:
+        if not assignments or (obs is not None and not all(
+                plans.reachable(a.beta, obs.box, obs.obstacles, self._p.robot, self._p.behaviour)
+                for a in assignments)):
+            # Nobody left to do it, or a contact nobody can get to (against a wall, an
+            # obstacle): waiting for the Blocked would only lose the round.
             self._command(self._fallback(), "leader")
             return
         self._round.state = msg.state
         proposal = msg.ga if msg.choice == "ga" else msg.rl
         self._round.action = proposal.action
-        if self.stagnant and self._last is not None and strategy.same_strategy(
-                assignments, self._last.assignments):
-            self._command(strategy.perturb(assignments, self._rng, self._p.robot,
-                                           self._p.behaviour), "leader")
-            return
         self._command(assignments, msg.choice)
 
     def on_ready(self, msg: Ready) -> None:
@@ -213,7 +215,8 @@ class Coordinator:
             return
         self._round = _Round(self.round + 1, self.goal, started=self._now(), before=obs.box)
         self._round.state = strategy.alpha_bin(strategy.alpha(obs.box, self.goal), b.alpha_bins)
-        if self._failures >= b.fallback_after_failures or self._learner_gone():
+        if (self._failures >= b.fallback_after_failures or self._learner_gone()
+                or self.stagnant >= b.stagnant_takeover or len(self._team()) < 2):
             self._command(self._fallback(), "leader")
             return
         self.phase = "advice"
@@ -238,7 +241,7 @@ class Coordinator:
     def _fallback(self) -> list[Assignment]:
         obs = self._latest
         assert obs is not None
-        return strategy.fallback(obs.box, self._round.goal, self._team(), obs.robots,
+        return plans.fallback(obs.box, self._round.goal, self._team(), obs.robots,
                                  obs.obstacles, self._p.robot, self._p.behaviour,
                                  self._blocked_betas)
 
@@ -246,22 +249,30 @@ class Coordinator:
         if not assignments:  # nobody can stand anywhere useful: try again on the next estimate
             self._replan(failed=True)
             return
-        self._round.source = source
-        if source == "leader":
-            self._round.action = None
-        cmd = Command(term=self.term, round=self.round, assignments=list(assignments),
-                      duration=self._p.behaviour.push_duration, source=source)
-        self._round.command, self._round.ready = cmd, set()
-        self._round.started = self._now()
-        self.phase = "assemble"
-        self._send(cmd)
+        if self.stagnant and self._last is not None and plans.same_strategy(
+                assignments, self._last.assignments):
+            # The box is stuck and the plan did not change: try a nearby, different one.
+            assignments = plans.perturb(assignments, self._rng, self._p.robot,
+                                           self._p.behaviour)
+            source = "leader"
+        obs = self._latest
+        if obs is not None:  # the same pushes, by the robots that get there soonest
+            assignments = plans.match(assignments, obs.robots, obs.box, self._p.robot)
+        r = self._round
+        assert r.before is not None  # set when the round started
+        r.source, r.action = source, None if source == "leader" else r.action
+        r.duration = strategy.step_duration(r.before, r.goal, self._p.behaviour)
+        r.command = Command(term=self.term, round=r.number, assignments=list(assignments),
+                            duration=r.duration, source=source)
+        r.ready, r.started, self.phase = set(), self._now(), "assemble"
+        self._send(r.command)
 
     def _begin(self) -> None:
-        now, b = self._now(), self._p.behaviour
-        self._round.before = self._latest.box if self._latest else self._round.before
-        self._round.push_end = now + b.push_duration
+        r = self._round
+        r.before = self._latest.box if self._latest else r.before
+        r.push_end = self._now() + r.duration
         self.phase = "push"
-        self._send(Begin(term=self.term, round=self.round, duration=b.push_duration))
+        self._send(Begin(term=self.term, round=self.round, duration=r.duration))
 
     def _finish(self, obs: Observation) -> None:
         r, cmd, b = self._round, self._round.command, self._p.behaviour
@@ -272,7 +283,7 @@ class Coordinator:
             action=r.action, assignments=cmd.assignments,
             reward=strategy.reward(r.before, obs.box, r.goal, b.orientation_weight),
             next_state=strategy.alpha_bin(strategy.alpha(obs.box, goal_now), b.alpha_bins),
-            box_before=r.before, box_after=obs.box, goal=r.goal, duration=b.push_duration))
+            box_before=r.before, box_after=obs.box, goal=r.goal, duration=r.duration))
         self._settled.append((obs.box.x, obs.box.y))
         self._failures, self._blocked_betas, self._last = 0, [], cmd
         self.phase = "observe"

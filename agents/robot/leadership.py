@@ -7,6 +7,11 @@ team's liveness (:class:`~agents.robot.team.Team`), the leader's round
 the coordinator as the leadership changes, sends the leader's ``Leader`` heartbeat and runs the
 failover check on wall-clock ticks. The leader's own Commands and Begins reach its member
 directly (and again over the bus, harmlessly: the member is idempotent).
+
+Failure detection runs on this robot's *own* wall clock minus the time it was itself frozen
+(:meth:`Leadership.wall`): a robot resumed after a SIGSTOP finds every peer "silent" for the
+length of its freeze, while their heartbeats and Leader messages are only waiting in its
+inboxes. Without the correction it would depose a healthy leader the moment it wakes up.
 """
 
 from __future__ import annotations
@@ -38,9 +43,11 @@ class Leadership:
         self.me, self.params = me, params
         self._beliefs, self._member, self._publish, self._clock = beliefs, member, publish, clock
         self._rng = rng
+        self._frozen = 0.0
+        self._last_tick: float | None = None
         b = params.behaviour
-        self.election = Election(me, b, clock)
-        self.team = Team(me, b.peer_timeout, clock)
+        self.election = Election(me, b, self.wall)
+        self.team = Team(me, b.peer_timeout, self.wall)
         self.coordinator: Coordinator | None = None
         self.found_at: float | None = None
         self.done = False
@@ -117,7 +124,9 @@ class Leadership:
             self.coordinator.on_advice(msg)
 
     def on_heartbeat(self, msg: m.Heartbeat) -> None:
-        """Liveness of every agent; robots also say when they found the box."""
+        """Liveness of every agent. Robots' heartbeats also carry their ``found_at``, so a robot
+        that joined late or was restarted learns who reached the box first without the original
+        ``BoxFound`` messages, and the failover order agrees across the team."""
         self.team.on_heartbeat(msg)
         found = msg.info.get("found_at")
         if (msg.kind == "robot" and msg.agent != self.me and isinstance(found, float | int)
@@ -125,19 +134,32 @@ class Leadership:
             self.election.record_found(msg.agent, float(found))
 
     def on_alive(self, agent: str, alive: bool) -> None:
-        """A liveliness token came or went: a vanished leader is replaced at once."""
+        """A liveliness token came or went; a vanished leader is replaced on the next wall
+        tick, not here: a leader that finished sends ``Done`` and exits, and its Done travels on
+        another subscription that may be delivered after this token news."""
         self.team.on_token(agent, alive)
-        if not alive and agent == self.election.expected:
-            self._failover()
 
     # --- wall-clock timers ---------------------------------------------------------------------
 
+    def wall(self) -> float:
+        """Wall time without the spells this robot itself was frozen."""
+        return self._clock() - self._frozen
+
+    def _count_stall(self) -> None:
+        now, last = self._clock(), self._last_tick
+        if last is not None and now - last > self.params.behaviour.stall_after:
+            log.warning("%s was frozen for %.1f s: not counted against the others",
+                        self.me, now - last)
+            self._frozen += now - last - self.params.behaviour.wall_tick
+        self._last_tick = now
+
     def on_wall_tick(self) -> None:
         """Failure detection, the leader's heartbeat, the coordinator's wall timers."""
+        self._count_stall()
         self._failover()
         if self.coordinator is None:
             return
-        if self._clock() - self._last_announce >= self.params.behaviour.leader_period:
+        if self.wall() - self._last_announce >= self.params.behaviour.leader_period:
             self._announce()
         self.coordinator.on_wall()
 
@@ -157,11 +179,11 @@ class Leadership:
         self.coordinator = Coordinator(
             self.me, self.election.term, self.max_round + 1, self._beliefs.goal, self.params,
             self._send, self.team.robots, lambda: self.team.gone("learner"),
-            (lambda: self._beliefs.sim_time, self._clock), self._rng)
+            (lambda: self._beliefs.sim_time, self.wall), self._rng)
         self._announce()
 
     def _announce(self) -> None:
-        self._last_announce = self._clock()
+        self._last_announce = self.wall()
         self._publish(m.Leader(term=self.election.term, leader=self.me, box=self._beliefs.box,
                                found_at=self.election.my_claim(self._beliefs.sim_time)))
 

@@ -51,28 +51,50 @@ class Mover:
         """How far out along the face normal the straight final approach starts."""
         return self.params.clearance + self.params.via_margin
 
-    def zones(self, scene: Scene) -> Zones:
-        """The no-go zones of this robot's centre."""
+    def zones(self, scene: Scene, *going_to: Point) -> Zones:
+        """The no-go zones of this robot's centre, on its way to the ``going_to`` points."""
         p, r = self.params, self.robot
-        # A team-mate this robot already touches is left to the sidestep: planning from inside
-        # its square would first jump out of it, a detour that flips from tick to tick.
-        apart = [o for o in scene.still
-                 if max(abs(o.x - scene.position[0]), abs(o.y - scene.position[1]))
-                 >= 2.0 * r.radius]
         return zones_for(scene.box, r.box_size, scene.obstacles, r.arena, r.radius,
-                         p.clearance, p.via_margin, apart)
+                         p.clearance, p.via_margin, [(o.x, o.y) for o in scene.still],
+                         (scene.position, *going_to))
 
     def to_target(self, scene: Scene, target: Target) -> Point:
-        """Velocity toward a standing point: around the box, then straight in."""
-        path = route(scene.position, target, self.zones(scene), self.approach,
-                     self.params.ready_tolerance)
+        """Velocity toward a standing point: around the box, then straight in; but while
+        another robot stands on that point, back off and wait (see :meth:`_give_way`)."""
+        squatter = self._squatter(scene, target)
+        if squatter is not None:
+            return self._give_way(scene, squatter)
+        (x, y), (nx, ny), out = target.point, target.normal, self.approach
+        zones = self.zones(scene, target.point, (x + out * nx, y + out * ny))
+        path = route(scene.position, target, zones, out, self.params.ready_tolerance)
         return self._drive(scene, path, target.point)
+
+    def _squatter(self, scene: Scene, target: Target) -> SensedRobot | None:
+        """A robot standing on ``target`` (closer than two radii: neighbours at adjacent
+        standing points are at least that far), unless this robot is there already."""
+        if math.dist(scene.position, target.point) <= 2.0 * self.robot.radius:
+            return None
+        near = [q for q in scene.robots
+                if math.dist((q.x, q.y), target.point) < 2.0 * self.robot.radius - 1.0]
+        return near[0] if near else None
+
+    def _give_way(self, scene: Scene, squatter: SensedRobot) -> Point:
+        # Pressing toward a robot that sits on my spot only boxes it in: it is on its way out
+        # (to its own spot), so make room for it and wait out of its way.
+        dx, dy = scene.position[0] - squatter.x, scene.position[1] - squatter.y
+        gap = math.hypot(dx, dy)
+        room = 2.0 * self.robot.radius + 2.0 * self.params.avoid_gap
+        if gap >= room or gap < 1e-9:
+            return 0.0, 0.0
+        speed = 0.5 * self.robot.max_speed
+        return dx / gap * speed, dy / gap * speed
 
     def to_point(self, scene: Scene, point: Point) -> Point:
         """Velocity toward a free point (a parking spot), around the box and obstacles."""
         if math.dist(scene.position, point) <= self.params.ready_tolerance:
             return 0.0, 0.0
-        return self._drive(scene, plan_path(scene.position, point, self.zones(scene)), point)
+        path = plan_path(scene.position, point, self.zones(scene, point))
+        return self._drive(scene, path, point)
 
     def _drive(self, scene: Scene, path: Sequence[Point], goal: Point) -> Point:
         r = self.robot
@@ -81,7 +103,9 @@ class Mover:
         # them there would push both off their marks.
         if math.dist(scene.position, goal) > 3.0 * r.radius:
             v = sidestep(v, scene.position, scene.robots, r.radius, self.params.avoid_gap)
-        return v
+        speed = math.hypot(*v)
+        return v if speed <= r.max_speed else (v[0] * r.max_speed / speed,
+                                               v[1] * r.max_speed / speed)
 
     def parking_spot(self, scene: Scene, avoid: Sequence[Point]) -> Point | None:
         """A spot near the box, clear of walls, obstacles and the ``avoid`` standing points."""

@@ -68,17 +68,24 @@ def nearest_target(box: Pose, size: tuple[float, float], radius: float, p: Point
 
 def zones_for(box: Pose | None, size: tuple[float, float], obstacles: Iterable[Obstacle],
               arena: tuple[float, float], radius: float, clearance: float, via: float,
-              others: Iterable[SensedRobot] = ()) -> Zones:
+              others: Iterable[Point] = (), keep_free: Sequence[Point] = ()) -> Zones:
     """No-go zones for a robot's centre: the box and the obstacles grown by radius+clearance,
-    and a square of half-side two radii around every other robot in sight.
+    and a square of half-side two radii around every robot in ``others``.
 
     The squares matter most for team-mates already standing at the box: the way round the
     box along its faces runs right through them, and sidestepping alone cannot get past a
-    robot pressed against the face.
+    robot pressed against the face. A square shrinks to leave the ``keep_free`` points (the
+    robot itself, where it is going) just outside: a square is a coarse stand-in for a disc,
+    and a start inside one would make the plan flip, tick by tick, between "through it" and
+    "first step out of it", a goal inside one would make it unreachable.
     """
     grow = radius + clearance
     rects = [obstacle_rect(o).grown(grow) for o in obstacles]
-    rects += [Rect(r.x, r.y, 2.0 * radius, 2.0 * radius) for r in others]
+    for x, y in others:
+        half = min([2.0 * radius, *(max(abs(x - p[0]), abs(y - p[1])) - 0.5
+                                    for p in keep_free)])
+        if half >= radius:  # closer than that they overlap already: leave it to the sidestep
+            rects.append(Rect(x, y, half, half))
     if box is not None:
         rects.insert(0, box_rect(box, size).grown(grow))
     return Zones(tuple(rects), arena, grow, via)
@@ -95,7 +102,9 @@ def route(start: Point, target: Target, zones: Zones, approach: float,
     if math.hypot(du, dv) <= direct_within or (-0.5 <= along <= approach + 0.5
                                                and abs(across) <= 1.0):
         return [target.point]
-    entry = (sx + approach * nx, sy + approach * ny)
+    # Against a wall the approach point may lie beyond it: come in from as far out as fits.
+    m, (w, h) = zones.wall_margin, zones.arena
+    entry = (min(max(sx + approach * nx, m), w - m), min(max(sy + approach * ny, m), h - m))
     return [*plan_path(start, entry, zones), target.point]
 
 

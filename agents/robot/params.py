@@ -71,6 +71,10 @@ class BehaviourParams:
     leader_timeout: float = 3.0
     #: Wall seconds after which a robot whose heartbeats (5 Hz) stopped counts as hung.
     peer_timeout: float = 3.0
+    #: A gap this long between this robot's own wall ticks (0.1 s apart) means *it* was frozen
+    #: (SIGSTOP, a stalled loop): the time is not held against the others, whose messages
+    #: are still waiting in its inboxes. Well under ``leader_timeout``.
+    stall_after: float = 1.0
 
     # --- navigation (units, sim time) ---------------------------------------------------------
     #: Extra clearance of the no-go zone around the box and obstacles, beyond the radius.
@@ -97,6 +101,11 @@ class BehaviourParams:
     # --- rounds (the leader) -------------------------------------------------------------------
     #: Sim seconds of one "begin transportation" push step (the learner's default prediction).
     push_duration: float = 1.0
+    #: Within this distance of the goal a push step shortens in proportion: a full step moves
+    #: the box ~20 units (three robots), which would overshoot the tolerance back and forth ...
+    fine_distance: float = 30.0
+    #: ... down to this many sim seconds (two ticks).
+    min_push: float = 0.2
     #: Sim seconds after a push before the box is measured (it slides briefly after the push).
     settle_time: float = 0.3
     #: Wall seconds to wait for Advice before asking again ...
@@ -105,7 +114,8 @@ class BehaviourParams:
     advice_attempts: int = 3
     #: Sim seconds for every assigned robot to be Ready before the round is re-planned.
     assemble_timeout: float = 30.0
-    #: Wall seconds without a WorldState after which the leader uses its own sensor's box pose.
+    #: Wall seconds without a usable WorldState (a box, not stale) after which the leader uses
+    #: its own sensor's box pose (it stands at the box, so the box is in its sensor range).
     vision_timeout: float = 2.0
     #: Declare Done within this fraction of the scenario's tolerances (estimation error).
     goal_fraction: float = 0.8
@@ -113,6 +123,9 @@ class BehaviourParams:
     #: ``stagnation_rounds`` pushes.
     stagnation_rounds: int = 3
     stagnation_distance: float = 3.0
+    #: Stagnant rounds in a row (see above) after which the leader plans one round itself:
+    #: its fallback is known to move the box, so the team never stalls for good.
+    stagnant_takeover: int = 2
     #: Bins of alpha, the goal's angle in the box frame (the learner's QParams.n_bins).
     alpha_bins: int = 16
     #: Reward per radian of orientation error removed (the learner's QParams default).

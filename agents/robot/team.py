@@ -5,10 +5,6 @@ process keeps its token until the zenoh lease runs out but stops heartbeating). 
 alive while its token is present (or was never seen: it may not have arrived yet) and its last
 heartbeat, if any was heard, is recent. Everything here counts wall time: failure detection is
 about processes, not about the simulation.
-
-Heartbeats also carry each robot's ``found_at`` (see ``RobotAgent.heartbeat_info``), so a
-robot that joined late or was restarted learns who reached the box first without the original
-``BoxFound`` messages: the failover order then agrees across the team.
 """
 
 from __future__ import annotations
@@ -35,8 +31,6 @@ class Team:
         self._tokens: dict[str, bool] = {}
         self._heard: dict[str, float] = {}
         self._robots: set[str] = {me}
-        #: Earliest ``found_at`` each robot reported in its heartbeats.
-        self.found_at: dict[str, float] = {}
 
     def on_token(self, agent: str, alive: bool) -> None:
         """A liveliness token appeared or vanished."""
@@ -45,14 +39,10 @@ class Team:
             self._robots.add(agent)
 
     def on_heartbeat(self, msg: Heartbeat) -> None:
-        """Any agent's heartbeat: alive now; a robot's also says when it found the box."""
+        """Any agent's heartbeat: it is alive now."""
         self._heard[msg.agent] = self._clock()
-        if msg.kind != "robot" and not is_robot(msg.agent):
-            return
-        self._robots.add(msg.agent)
-        found = msg.info.get("found_at")
-        if isinstance(found, int | float) and not isinstance(found, bool):
-            self.found_at[msg.agent] = min(float(found), self.found_at.get(msg.agent, found))
+        if msg.kind == "robot" or is_robot(msg.agent):
+            self._robots.add(msg.agent)
 
     def heard_since(self, agent: str, since: float) -> bool:
         """True when a heartbeat of ``agent`` arrived after wall time ``since``."""
@@ -70,10 +60,6 @@ class Team:
             return False
         heard = self._heard.get(agent)
         return heard is None or self._clock() - heard <= self._timeout
-
-    def known(self, agent: str) -> bool:
-        """True when ``agent`` has shown a token or a heartbeat at all."""
-        return agent in self._tokens or agent in self._heard
 
     def robots(self) -> list[str]:
         """The robots alive now (this one included), sorted by id."""

@@ -158,6 +158,12 @@ class Bench:
         """Publish the goal."""
         self.world.publish(t.GOAL, m.Goal(goal=goal))
 
+    def pass_wall(self, seconds: float) -> None:
+        """Let wall time pass, the agent's wall timers ticking every 0.1 s as its loop would."""
+        for _ in range(round(seconds / 0.1)):
+            self.clock.advance(0.1)
+            self.agent.on_wall_tick()
+
     # --- the other agents ----------------------------------------------------------------------
 
     def peer(self, name: str) -> Bus:

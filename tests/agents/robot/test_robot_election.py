@@ -144,11 +144,9 @@ def test_a_silent_leader_is_replaced_by_the_earliest_live_finder() -> None:
         bench.send("robot-1", t.BOX_FOUND, m.BoxFound(robot="robot-1", box=BOX, found_at=5.0))
         bench.send("robot-1", t.LEADER, m.Leader(term=1, leader="robot-1", box=BOX, found_at=5.0))
         await until(lambda: bench.agent.leadership.election.leader == "robot-1")
-        clock.advance(2.0)
-        bench.agent.on_wall_tick()
+        bench.pass_wall(2.0)
         assert not bench.got(m.Leader).fresh()  # 2 s of silence: not yet
-        clock.advance(1.5)
-        bench.agent.on_wall_tick()
+        bench.pass_wall(1.5)
         leader = await bench.got(m.Leader).next()
         assert (leader.term, leader.leader, leader.found_at) == (2, "robot-2", 6.0)
         bench.close()
@@ -156,16 +154,20 @@ def test_a_silent_leader_is_replaced_by_the_earliest_live_finder() -> None:
     asyncio.run(body())
 
 
-def test_a_vanished_leader_token_triggers_failover_at_once() -> None:
+def test_a_vanished_leader_token_triggers_failover_on_the_next_wall_tick() -> None:
     async def body() -> None:
         bench = await Bench(robot="robot-3").start()
         bench.alive("robot-1", "robot-2")
         bench.send("robot-1", t.LEADER, m.Leader(term=4, leader="robot-1", box=BOX))
         await until(lambda: bench.agent.leadership.election.leader == "robot-1")
         bench.kill("robot-1")
-        await until(lambda: bench.agent.leadership.election.expected == "robot-2")
+        await until(lambda: bench.agent.leadership.team.gone("robot-1"))
+        bench.agent.on_wall_tick()  # no wall time passed: the token is news enough
+        assert bench.agent.leadership.election.expected == "robot-2"
         assert not bench.got(m.Leader).fresh()  # robot-2 (smaller id) is the successor, not me
         bench.kill("robot-2")  # and it dies too before announcing
+        await until(lambda: bench.agent.leadership.team.gone("robot-2"))
+        bench.agent.on_wall_tick()
         leader = await bench.got(m.Leader).next()
         assert (leader.term, leader.leader) == (5, "robot-3")
         bench.close()
@@ -204,3 +206,23 @@ def test_failover_prefers_finders_then_ids_and_skips_suspects() -> None:
     clock.advance(3.5)
     assert e.check(0.0, alive, never, never)  # robot-4 never found the box: last, but alone
     assert e.leading and e.term == 2
+
+
+def test_a_robot_that_was_itself_frozen_does_not_blame_the_leader() -> None:
+    async def body() -> None:
+        clock = FakeClock()
+        bench = await Bench(robot="robot-2", clock=clock).start()
+        bench.alive("robot-1")
+        bench.send("robot-1", t.LEADER, m.Leader(term=1, leader="robot-1", box=BOX))
+        await until(lambda: bench.agent.leadership.election.leader == "robot-1")
+        bench.pass_wall(1.0)
+        clock.advance(20.0)  # SIGSTOP ... SIGCONT: no wall tick ran for 20 s
+        bench.agent.on_wall_tick()
+        bench.pass_wall(1.0)
+        assert not bench.got(m.Leader).fresh(), "the resumed robot deposed a healthy leader"
+        assert bench.agent.leadership.election.leader == "robot-1"
+        bench.pass_wall(2.5)  # but real silence after the freeze still counts
+        assert (await bench.got(m.Leader).next()).term == 2
+        bench.close()
+
+    asyncio.run(body())

@@ -186,12 +186,10 @@ def test_a_silent_learner_is_asked_again_then_the_leader_plans_itself() -> None:
         bench.world_state(BOX, robots=[m.RobotPose(id=r, x=150.0, y=200.0) for r in TEAM])
         first = await bench.got(m.StrategyRequest).next()
         for _ in range(2):
-            clock.advance(2.1)
-            bench.agent.on_wall_tick()
+            bench.pass_wall(2.1)
             again = await bench.got(m.StrategyRequest).next()
             assert (again.term, again.round) == (first.term, first.round)
-        clock.advance(2.1)
-        bench.agent.on_wall_tick()
+        bench.pass_wall(2.1)
         cmd = await bench.got(m.Command).next()
         assert cmd.source == "leader" and cmd.round == first.round
         assert {a.robot for a in cmd.assignments} <= set(TEAM) and cmd.assignments
@@ -246,5 +244,92 @@ def test_a_goal_change_replans_a_round_still_gathering() -> None:
         bench.world_state(BOX)
         request = await bench.got(m.StrategyRequest).next()
         assert request.round == cmd.round + 1 and request.goal == new_goal
+
+    run(body)
+
+
+def test_the_leader_pushes_with_the_team_for_the_step() -> None:
+    async def body(bench: Bench) -> None:
+        await make_leader(bench)
+        await all_ready(bench, await command(bench))
+        x, y = bench.stand(ME.beta)
+        replies = [await bench.sense(x=x, y=y, box=BOX, touching_box=True) for _ in range(12)]
+        pushes = [r for r in replies if isinstance(r, m.Push)]
+        assert len(pushes) == 10 and all(isinstance(r, m.Push) for r in replies[:10])
+        assert (pushes[0].beta, pushes[0].theta, pushes[0].force) == (ME.beta, ME.theta, ME.force)
+        assert bench.agent.state == "lead:settle"
+
+    run(body)
+
+
+def test_a_leader_hearing_a_newer_term_steps_down() -> None:
+    async def body(bench: Bench) -> None:
+        await make_leader(bench)
+        bench.send("robot-2", t.LEADER, m.Leader(term=2, leader="robot-2", box=BOX))
+        await until(lambda: bench.agent.leadership.coordinator is None)
+        assert bench.agent.state == "follow"
+        bench.world_state(BOX)
+        await bench.sense(box=BOX)
+        assert not bench.got(m.StrategyRequest).fresh()
+        bench.agent.on_wall_tick()
+        assert not bench.got(m.Leader).fresh(), "a deposed leader kept announcing itself"
+
+    run(body)
+
+
+def test_with_vision_silent_the_leader_trusts_its_own_sensor() -> None:
+    clock = FakeClock()
+
+    async def body(bench: Bench) -> None:
+        await make_leader(bench)
+        seen = m.Pose(x=201.0, y=199.0, theta=0.01)
+        await bench.sense(box=seen)
+        assert not bench.got(m.StrategyRequest).fresh()  # vision may still report
+        clock.advance(2.5)
+        await bench.sense(box=seen)
+        request = await bench.got(m.StrategyRequest).next()
+        assert request.box == seen
+
+    run(body, clock)
+
+
+def test_the_heartbeat_carries_term_leader_and_found_at() -> None:
+    async def body(bench: Bench) -> None:
+        await make_leader(bench)
+        info = bench.agent.heartbeat_info()
+        assert (info["term"], info["leader"], info["found_at"]) == (1, "robot-1", 5.0)
+        assert info["lead"] == "observe"
+
+    run(body)
+
+
+def test_advice_with_a_contact_nobody_can_reach_gets_the_leaders_plan() -> None:
+    async def body(bench: Bench) -> None:
+        await make_leader(bench)
+        low = m.Pose(x=200.0, y=21.0)  # its -y face is one unit off the wall
+        wall_push = [m.Assignment(robot="robot-2", beta=0.72, theta=1.57), *PLAN[:1]]
+        cmd = await command(bench, wall_push, box=low)
+        assert cmd.source == "leader"
+        assert all(not 0.6 < a.beta < 0.9 for a in cmd.assignments)
+
+    run(body)
+
+
+def test_robots_are_matched_to_the_nearest_contacts() -> None:
+    async def body(bench: Bench) -> None:
+        await make_leader(bench)
+        far_side = {"robot-1": bench.stand(0.0), "robot-2": bench.stand(0.5),
+                    "robot-3": bench.stand(0.25)}
+        robots = [m.RobotPose(id=r, x=p[0], y=p[1]) for r, p in far_side.items()]
+        bench.world_state(BOX, robots=robots)
+        request = await bench.got(m.StrategyRequest).next()
+        plan = [m.Assignment(robot="robot-1", beta=0.5, theta=0.0),
+                m.Assignment(robot="robot-2", beta=0.0, theta=3.14159),
+                m.Assignment(robot="robot-3", beta=0.25, theta=-1.5708)]
+        bench.send("learner", t.ADVICE, advice(1, request.round, plan))
+        cmd = await bench.got(m.Command).next()
+        assert {(a.robot, a.beta) for a in cmd.assignments} == {
+            ("robot-1", 0.0), ("robot-2", 0.5), ("robot-3", 0.25)}
+        assert cmd.source == "ga"  # the same pushes: still the learner's strategy
 
     run(body)

@@ -3,7 +3,9 @@ a kinematically simulated robot reaches any standing point without ever overlapp
 
 from __future__ import annotations
 
+import itertools
 import math
+from collections.abc import Sequence
 
 import numpy as np
 import pytest
@@ -12,14 +14,14 @@ from agents.robot.motion import Mover, Scene
 from agents.robot.navigate import Target, box_rect, nearest_target, route, stand_target
 from agents.robot.params import BehaviourParams, RobotParams
 from agents.robot.paths import Point, Rect, Zones, plan_path, segment_hits
-from protocol.messages import Obstacle, Pose
+from protocol.messages import Obstacle, Pose, SensedRobot
 
 ROBOT = RobotParams()
 PARAMS = BehaviourParams()
 R = ROBOT.radius
 
 
-def simulate(start: Point, target: Target, box: Pose, obstacles: list[Obstacle] = (),  # type: ignore[assignment]
+def simulate(start: Point, target: Target, box: Pose, obstacles: Sequence[Obstacle] = (),
              ticks: int = 400) -> tuple[list[Point], bool]:
     """Drive a point robot with the Mover's set-points; its track and whether it arrived."""
     mover, p, track = Mover(ROBOT, PARAMS), start, [start]
@@ -38,7 +40,7 @@ def overlaps(track: list[Point], rect: Rect, radius: float) -> bool:
     """True when the disc swept along ``track`` ever overlaps ``rect`` (beyond a hair)."""
     body = rect.grown(radius - 0.05)
     return any(segment_hits(body, a, b) or body.contains(a)
-               for a, b in zip(track, track[1:], strict=False))
+               for a, b in itertools.pairwise(track))
 
 
 def test_segment_hits_the_interior_only() -> None:
@@ -64,14 +66,14 @@ def test_the_path_to_the_far_side_never_crosses_the_box(angle: float) -> None:
     path = [start, *route(start, target, zones, mover.approach, PARAMS.ready_tolerance)]
     assert path[-1] == target.point
     assert len(path) >= 3, "a straight line would cross the box"
-    for a, b in zip(path, path[1:], strict=False):
+    for a, b in itertools.pairwise(path):
         assert not segment_hits(zone, a, b)
 
 
 def test_the_shorter_way_round() -> None:
     box = Pose(x=200.0, y=200.0)
-    start = (250.0, 230.0)
-    zones = Mover(ROBOT, PARAMS).zones(Scene(start, box))  # above-right: going over the top is shorter
+    start = (250.0, 230.0)  # above-right: going over the top is shorter
+    zones = Mover(ROBOT, PARAMS).zones(Scene(start, box))
     path = plan_path(start, (150.0, 200.0), zones)
     assert all(p[1] >= 200.0 for p in path)
 
@@ -135,3 +137,32 @@ def test_a_parking_spot_is_clear_of_standing_points_and_walls() -> None:
     corner = Pose(x=40.0, y=40.0)
     spot = mover.parking_spot(Scene((20.0, 20.0), corner), [])
     assert spot is not None and min(spot) >= R
+
+
+def test_a_robot_gives_way_to_one_standing_on_its_point() -> None:
+    mover = Mover(ROBOT, PARAMS)
+    box = Pose(x=200.0, y=200.0)
+    target = stand_target(box, 0.5, ROBOT.box_size, R)
+    squatter = SensedRobot(id="robot-2", x=target.point[0], y=target.point[1] + 3.0)
+    close = (target.point[0] - 10.0, target.point[1] + 14.0)
+    vx, vy = mover.to_target(Scene(close, box, robots=[squatter], still=[squatter]), target)
+    assert vx < 0.0 and vy > 0.0  # backs away from it
+    far = (target.point[0] - 40.0, target.point[1] + 30.0)
+    assert mover.to_target(Scene(far, box, robots=[squatter], still=[squatter]),
+                           target) == (0.0, 0.0)  # and waits out of its way
+
+
+def test_a_team_mate_in_the_way_is_walked_round_not_through() -> None:
+    box = Pose(x=200.0, y=200.0)
+    target = stand_target(box, 0.375, ROBOT.box_size, R)  # the upper-left of the top face
+    mate = SensedRobot(id="robot-2", x=200.0, y=228.0)  # standing at the top face's middle
+    mover, p, track = Mover(ROBOT, PARAMS), stand_target(box, 0.125, ROBOT.box_size, R).point, []
+    for _ in range(200):
+        if math.dist(p, target.point) <= PARAMS.ready_tolerance:
+            break
+        vx, vy = mover.to_target(Scene(p, box, robots=[mate], still=[mate]), target)
+        p = (p[0] + vx * ROBOT.tick, p[1] + vy * ROBOT.tick)
+        track.append(p)
+    assert math.dist(p, target.point) <= PARAMS.ready_tolerance
+    assert min(math.dist(q, (mate.x, mate.y)) for q in track) >= 2 * R - 0.5
+    assert not overlaps(track, box_rect(box, ROBOT.box_size), R)
