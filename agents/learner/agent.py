@@ -108,6 +108,9 @@ class LearnerAgent(Agent):
         self.learned_one = asyncio.Event()
         self.answered = 0
         self.learned = 0
+        self.refused = 0
+        self.fenced = 0
+        self.newest_term = 0
 
     async def setup(self) -> None:
         """Listen for requests and experiences."""
@@ -116,12 +119,24 @@ class LearnerAgent(Agent):
 
     def heartbeat_info(self) -> dict[str, str | int | float | bool | None]:
         """Requests answered, experiences learned, knowledge rounds."""
-        return {"answered": self.answered, "learned": self.learned, "rounds": self.kb.rounds}
+        return {"answered": self.answered, "learned": self.learned, "rounds": self.kb.rounds,
+                "refused": self.refused, "fenced": self.fenced}
 
     def _on_request(self, req: m.StrategyRequest) -> None:
+        if req.term < self.newest_term:
+            self.fenced += 1
+            return  # a deposed leader that came back: its term is over
+        self.newest_term = req.term
         self.bus.sim_time = req.header.sim_time
-        state = task_state(req, self.scenario)
-        decision = decide(state, self.kb, self.params, self.options.seed)
+        try:
+            state = task_state(req, self.scenario)
+            decision = decide(state, self.kb, self.params, self.options.seed)
+        except ValueError as exc:
+            # A request the algorithms cannot serve (e.g. one robot) gets no advice: the
+            # leader's timeout falls back to its own plan. Never let one bad request kill us.
+            self.refused += 1
+            log.warning("no advice for term %d round %d: %s", req.term, req.round, exc)
+            return
         self._decisions[(req.term, req.round)] = (state, decision)
         while len(self._decisions) > REMEMBERED_DECISIONS:
             self._decisions.popitem(last=False)
@@ -129,6 +144,8 @@ class LearnerAgent(Agent):
         self.answered += 1
 
     def _on_experience(self, exp: m.Experience) -> None:
+        if exp.term < self.newest_term:
+            return
         remembered = self._decisions.get((exp.term, exp.round))
         if remembered is None or exp.source == "leader":
             return  # not our advice (a fallback round, or from before a restart)

@@ -62,3 +62,28 @@ def test_experience_is_learned_and_survives_a_restart(tmp_path: Path) -> None:
     restored = knowledge.load(path)
     assert restored.rounds == 1 and restored.visits.sum() == 1
     assert restored.q.any(), "the Q-table did not move after a rewarded round"
+
+
+def test_unservable_and_stale_requests_get_no_advice_and_do_not_kill_it(tmp_path: Path) -> None:
+    async def body() -> None:
+        net = MemoryNetwork()
+        agent = LearnerAgent(AgentOptions(kind="learner", id="learner", run="unit",
+                                          params={"knowledge": str(tmp_path / "kb.json")}))
+        agent.attach(Bus(net.transport(), "unit", "learner"))
+        await agent.setup()
+        leader = Bus(net.transport(), "unit", "robot-1")
+        got: asyncio.Queue[m.Advice] = asyncio.Queue()
+        leader.subscribe(t.ADVICE, got.put_nowait)
+        lonely = REQUEST.model_copy(update={"term": 2, "robots": ["robot-1"]})
+        stale = REQUEST.model_copy(update={"term": 1, "round": 5})
+        fine = REQUEST.model_copy(update={"term": 2, "round": 6})
+        for req in (lonely, stale, fine):
+            leader.publish(t.STRATEGY_REQUEST, req)
+        advice = await asyncio.wait_for(got.get(), 30)
+        assert (advice.term, advice.round) == (2, 6)
+        assert got.empty()
+        assert (agent.refused, agent.fenced, agent.answered) == (1, 1, 1)
+        leader.close()
+        agent.bus.close()
+
+    asyncio.run(body())
