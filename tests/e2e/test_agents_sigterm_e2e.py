@@ -1,0 +1,57 @@
+"""Every agent of the paper's system, started for real over a router, exits 0 within 2 s of
+SIGTERM, and its liveliness token goes with it; SIGKILL also takes the token away."""
+
+from __future__ import annotations
+
+import asyncio
+import signal
+import socket
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from agents.launch import RestartPolicy, episode_spec
+from agents.supervisor import Supervisor
+
+ROOT = Path(__file__).resolve().parents[2]
+#: The issue's bound for a clean exit after SIGTERM.
+EXIT_WITHIN_S = 2.0
+EVENT_TIMEOUT_S = 60.0
+
+
+def free_endpoint() -> str:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def never_restart(tmp_path: Path) -> Supervisor:
+    spec = episode_spec("sigterm", free_endpoint(), robots=3,
+                        scenario=ROOT / "scenarios" / "paper.toml", seed=3, speed="1",
+                        out=tmp_path / "sigterm.mcap")
+    agents = tuple(replace(a, restart=RestartPolicy("never")) for a in spec.agents)
+    return Supervisor(replace(spec, agents=agents), tmp_path / "logs")
+
+
+@pytest.mark.parametrize("how", ["SIGTERM", "SIGKILL"])
+def test_each_agent_stops_and_its_token_goes(tmp_path: Path, how: str) -> None:
+    async def body() -> None:
+        sup = never_restart(tmp_path)
+        try:
+            await sup.start()
+            for agent in sup.spec.agents:
+                assert sup.alive(agent.id), f"{agent.id} has no token after start"
+                sup.signal(agent.id, signal.Signals[how])
+                if how == "SIGTERM":
+                    async with asyncio.timeout(EXIT_WITHIN_S):
+                        await sup.until(lambda a=agent.id: sup.exit_codes()[a] is not None)
+                    assert sup.exit_codes()[agent.id] == 0, f"{agent.id} exit code"
+                async with asyncio.timeout(EVENT_TIMEOUT_S):
+                    await sup.until(lambda a=agent.id: not sup.alive(a))
+        finally:
+            await sup.stop()
+        if how == "SIGKILL":
+            assert all(code == -9 for code in sup.exit_codes().values())
+
+    asyncio.run(body())
