@@ -95,14 +95,18 @@ def run(
 ) -> None:
     """Run the paper's system end to end on this machine and summarise the episode."""
     from agents.episode_runner import EpisodeOptions, run_episode
-    from world.scenario import ScenarioError, load_scenario
+    from world.scenario import ScenarioError, load_scenario, resolve
 
     path = resolve_scenario_path(scenario)
     try:
         loaded = load_scenario(path)
-        if speed != "max" and not float(speed) > 0:
+        if speed != "max" and not _positive_number(speed):
             raise ValueError(f"--speed must be a positive number or 'max', not {speed!r}")
         seed_value = loaded.seed if seed is None else seed
+        if seed_value < 0:
+            raise ValueError(f"--seed must be >= 0, not {seed_value}")
+        # Resolving here draws every pose now: a scenario with no room fails before any start.
+        notes = resolve(loaded.model_copy(update={"seed": seed_value})).notes
         name = validate_run_name(run_name or f"{path.stem}-{seed_value}")
     except (ScenarioError, ValueError) as exc:
         typer.echo(f"boxpush run: {exc}", err=True)
@@ -110,12 +114,19 @@ def run(
     options = EpisodeOptions(
         scenario_path=path, scenario=loaded, seed=seed_value, speed=speed, run=name,
         endpoint=listen, out=out or Path("runs") / f"{name}.mcap", knowledge=knowledge,
-        json_output=as_json,
+        json_output=as_json, notes=notes,
     )
     code, summary = asyncio.run(_run_with_signals(options, run_episode))
     if as_json:
         typer.echo(json.dumps(summary, indent=2))
     raise typer.Exit(code)
+
+
+def _positive_number(text: str) -> bool:
+    try:
+        return float(text) > 0
+    except ValueError:
+        return False
 
 
 async def _run_with_signals(options: Any, runner: Any) -> tuple[int, dict[str, Any]]:

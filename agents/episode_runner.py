@@ -31,6 +31,8 @@ class EpisodeOptions:
     out: Path
     knowledge: Path | None = None
     json_output: bool = False
+    #: Operator notes from resolving the scenario (e.g. a goal clamped off a wall).
+    notes: tuple[str, ...] = ()
 
 
 def _faults(scenario: Any) -> list[FaultEvent]:
@@ -91,7 +93,7 @@ async def run_episode(options: EpisodeOptions,
                         out=options.out, knowledge=options.knowledge)
     summary = Summary(run=options.run, endpoint=options.endpoint, mcap=str(options.out),
                       seed=options.seed, scenario=str(options.scenario_path))
-    summary.notes += list(getattr(scenario, "notes", ()))
+    summary.notes += list(options.notes)
     supervisor = Supervisor(spec, options.out.with_suffix(".logs"))
     status: asyncio.Task[None] | None = None
     code = 1
