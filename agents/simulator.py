@@ -155,6 +155,9 @@ class Simulator(Agent):
 
     async def _await_replies(self, within: float) -> None:
         if not self._missing:
+            # Nobody to wait for (no live robot): still give the loop a turn every tick, or a
+            # world at --speed max would never hear SIGTERM, nor send heartbeats.
+            await asyncio.sleep(0)
             return
         try:
             await asyncio.wait_for(self._replies_in.wait(), within)

@@ -5,23 +5,21 @@ on loopback, follows ``GroundTruth`` and reports sim seconds per wall second (ta
 real time on a 2-core machine). The physics alone is measured in the same run, side by side, by
 stepping ``World`` in this process with the same kind of commands.
 
-    python benchmarks/world.py [--sim-seconds 60] [--scenario scenarios/paper.toml]
+    python -m benchmarks.world [--sim-seconds 60] [--scenario scenarios/paper.toml]
+
+(Run it as a module: as a script, its own name would shadow the ``world`` package.)
 """
 
 from __future__ import annotations
-
-import sys
-from pathlib import Path
-
-# This file is named like the ``world`` package; keep its folder off the import path.
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).parent]
 
 import argparse
 import asyncio
 import math
 import socket
 import subprocess
+import sys
 import time
+from pathlib import Path
 
 from protocol import messages as m
 from protocol import topics as t

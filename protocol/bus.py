@@ -3,13 +3,17 @@
 Zenoh calls subscribers on its own threads, where blocking or calling zenoh is forbidden. So the
 callback only appends the raw bytes to the subscription's bounded inbox and, if the event loop
 has not been woken for this inbox yet, wakes it with one ``call_soon_threadsafe``: a burst of
-samples costs one wake-up, not one per sample. Decoding and validation happen on the loop, in the
-subscription's own task, which keeps per-subscription order and lets a slow handler back up only
-its own inbox. When an inbox is full the oldest sample is dropped and counted: a robot wants the
-newest ``Sense``, not a stale backlog.
+samples costs one wake-up, not one per sample (:mod:`protocol.delivery`). Decoding and validation
+happen on the loop, per subscription and in order, each handler finished (awaited) before the
+next message; a slow handler backs up only its own inbox. When an inbox is full the oldest sample
+is dropped and counted: a robot wants the newest ``Sense``, not a stale backlog.
 
 A payload that fails to decode or validate is counted, logged at most once per topic per second,
-and never reaches the handler.
+and never reaches the handler. A handler that raises ends its subscription's delivery and is
+reported to ``on_error`` (the runtime then fails the agent).
+
+Publishing stamps the header (sender, per-sender sequence number, sim and wall time) on a copy
+of the message; ``sim_time`` is checked when it is set, so stamping need not validate again.
 """
 
 from __future__ import annotations
@@ -19,16 +23,15 @@ import contextlib
 import inspect
 import logging
 import math
-import threading
 import time
-from collections import deque
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
-from typing import Generic, TypeVar
+from typing import Any, TypeVar
 
 from pydantic import ValidationError
 
 from protocol.codec import DecodeError, encode
+from protocol.delivery import Counters, Delivery, ItemHandler
 from protocol.messages import Header, Message
 from protocol.topics import ALIVE, Topic, alive_key, run_prefix
 from protocol.transport import Handle, Transport
@@ -43,7 +46,11 @@ Handler = Callable[[M], Awaitable[None] | None]
 #: A raw handler receives the concrete key and the payload bytes.
 RawHandler = Callable[[str, bytes], Awaitable[None] | None]
 
-DEFAULT_CAPACITY = 1024
+#: Samples a subscription's inbox holds before it drops the oldest. When the event loop gives
+#: up the GIL (every turn, in ``select``) zenoh's thread can keep it for a whole switch interval
+#: (5 ms) and deliver ~2,000 small samples before the loop runs again: the inbox must absorb
+#: that burst, or a loop that keeps up on average still drops (see benchmarks/bus.py).
+DEFAULT_CAPACITY = 4096
 _LOG_EVERY_S = 1.0
 
 
@@ -74,80 +81,19 @@ class BusStatistics:
         )
 
 
-class _Counters:
-    """Mutable counters behind :class:`TopicStatistics` (touched from zenoh and loop threads)."""
-
-    __slots__ = ("dropped", "invalid", "received", "sent")
-
-    def __init__(self) -> None:
-        self.sent = self.received = self.invalid = self.dropped = 0
-
-    def freeze(self) -> TopicStatistics:
-        return TopicStatistics(self.sent, self.received, self.invalid, self.dropped)
-
-
-class _Inbox(Generic[V]):
-    """A bounded hand-off of ``(key, value)`` pairs from a foreign thread to one asyncio task,
-    woken once per burst."""
-
-    def __init__(self, loop: asyncio.AbstractEventLoop, capacity: int, counters: _Counters):
-        self._loop = loop
-        self._items: deque[tuple[str, V]] = deque()
-        self._capacity = capacity
-        self._counters = counters
-        self._lock = threading.Lock()
-        self._wake_pending = False
-        self._event = asyncio.Event()
-
-    def put(self, key: str, value: V) -> None:
-        """Called on any thread: enqueue, dropping the oldest when full.
-
-        It has the transport callback's signature so that the transport calls it directly: on
-        zenoh's thread every extra Python frame is time the event loop spends waiting for the GIL.
-        """
-        with self._lock:
-            self._counters.received += 1
-            if len(self._items) >= self._capacity:
-                self._items.popleft()
-                self._counters.dropped += 1
-            self._items.append((key, value))
-            if self._wake_pending:
-                return
-            self._wake_pending = True
-        # The loop may close while zenoh is still delivering: that is shutdown, not an error.
-        with contextlib.suppress(RuntimeError):
-            self._loop.call_soon_threadsafe(self._wake)
-
-    def _wake(self) -> None:
-        with self._lock:
-            self._wake_pending = False
-        self._event.set()
-
-    async def batches(self) -> list[tuple[str, V]]:
-        """Wait until something arrived, then take everything that did."""
-        while True:
-            await self._event.wait()
-            self._event.clear()
-            with self._lock:
-                batch = list(self._items)
-                self._items.clear()
-            if batch:
-                return batch
-
-
 class Subscription:
-    """A live subscription; :meth:`close` stops delivery and its task."""
+    """A live subscription; :meth:`close` stops delivery."""
 
-    def __init__(self, keyexpr: str, handle: Handle, task: asyncio.Task[None],
+    def __init__(self, keyexpr: str, handle: Handle, delivery: Delivery[Any],
                  on_close: Callable[[Subscription], None] | None = None) -> None:
         self.keyexpr = keyexpr
         self._handle = handle
-        self._task = task
+        self._delivery = delivery
         self._on_close = on_close
         self._closed = False
 
     def close(self) -> None:
-        """Undeclare from the transport and cancel the delivery task (idempotent)."""
+        """Undeclare from the transport and stop delivering (idempotent)."""
         # zenoh raises on a second undeclare, so idempotence has to live here.
         if self._closed:
             return
@@ -155,7 +101,7 @@ class Subscription:
         try:
             self._handle.undeclare()
         finally:
-            self._task.cancel()
+            self._delivery.stop()
             if self._on_close is not None:
                 self._on_close(self)
 
@@ -176,8 +122,8 @@ class Bus:
         self._transport = transport
         self._loop = asyncio.get_running_loop()
         self._seq = 0
-        self._counters: dict[str, _Counters] = {}
-        self._routes: dict[tuple[str, str | None], tuple[str, _Counters]] = {}
+        self._counters: dict[str, Counters] = {}
+        self._routes: dict[tuple[str, str | None], tuple[str, Counters]] = {}
         self._last_complaint: dict[str, float] = {}
         self._subscriptions: list[Subscription] = []
         self._tasks: set[asyncio.Task[None]] = set()
@@ -211,11 +157,11 @@ class Bus:
                             f"not {type(msg).__name__}")
         key, counters = self._routes.get((topic.suffix, id)) or self._route(topic, id)
         stamped = self.stamp(msg)
-        self._transport.put(key, encode(stamped), droppable=droppable)
+        self._transport.put(key, encode(stamped), droppable=droppable, express=topic.express)
         counters.sent += 1
         return stamped
 
-    def _route(self, topic: Topic[M], id: str | None) -> tuple[str, _Counters]:
+    def _route(self, topic: Topic[M], id: str | None) -> tuple[str, Counters]:
         # Key and counters per (topic, id), computed once: building and checking the key costs
         # as much as a third of encoding a small message.
         key = topic.key(self.run, id)
@@ -235,20 +181,18 @@ class Bus:
         keyexpr = topic.key(self.run, id) if id is not None else topic.pattern(self.run)
         model = topic.model
         validate = model.__pydantic_validator__.validate_json
+        counters = self._counter(keyexpr)
 
-        async def deliver(batch: list[tuple[str, bytes]], counters: _Counters) -> None:
-            for _key, payload in batch:
-                try:
-                    msg = validate(payload)
-                except ValidationError as exc:
-                    counters.invalid += 1
-                    self._complain(keyexpr, model, exc)
-                    continue
-                result = handler(msg)
-                if result is not None and inspect.isawaitable(result):
-                    await result
+        def one(_key: str, payload: bytes) -> Awaitable[None] | None:
+            try:
+                msg = validate(payload)
+            except ValidationError as exc:
+                counters.invalid += 1
+                self._complain(keyexpr, model, exc)
+                return None
+            return handler(msg)
 
-        return self._start(keyexpr, deliver, capacity)
+        return self._start(keyexpr, one, capacity, self._transport.subscribe, handler)
 
     def subscribe_raw(self, keyexpr: str, handler: RawHandler, *,
                       capacity: int = DEFAULT_CAPACITY) -> Subscription:
@@ -256,28 +200,7 @@ class Bus:
         unless it starts with the prefix) without decoding: the recorder's path."""
         if not keyexpr.startswith(self.prefix):
             keyexpr = f"{self.prefix}/{keyexpr}"
-
-        async def deliver(batch: list[tuple[str, bytes]], counters: _Counters) -> None:
-            for key, payload in batch:
-                result = handler(key, payload)
-                if result is not None and inspect.isawaitable(result):
-                    await result
-
-        return self._start(keyexpr, deliver, capacity)
-
-    def _start(self, keyexpr: str,
-               deliver: Callable[[list[tuple[str, bytes]], _Counters], Awaitable[None]],
-               capacity: int) -> Subscription:
-        counters = self._counter(keyexpr)
-        inbox: _Inbox[bytes] = _Inbox(self._loop, capacity, counters)
-
-        async def pump() -> None:
-            while True:
-                await deliver(await inbox.batches(), counters)
-
-        task = self._spawn(pump(), f"bus:{keyexpr}")
-        return self._keep(Subscription(keyexpr, self._transport.subscribe(keyexpr, inbox.put),
-                                       task, self._forget))
+        return self._start(keyexpr, handler, capacity, self._transport.subscribe, handler)
 
     # --- liveliness ------------------------------------------------------------------------
 
@@ -287,25 +210,32 @@ class Bus:
 
     def watch_alive(self, callback: Callable[[str, bool], Awaitable[None] | None]) -> Subscription:
         """Call ``callback(agent_id, alive)`` on the loop as agents' tokens come and go."""
-        keyexpr = f"{self.prefix}/{ALIVE}/*"
-        inbox: _Inbox[bool] = _Inbox(self._loop, DEFAULT_CAPACITY, self._counter(keyexpr))
 
-        async def pump() -> None:
-            while True:
-                for key, alive in await inbox.batches():
-                    result = callback(key.rsplit("/", 1)[-1], alive)
-                    if result is not None and inspect.isawaitable(result):
-                        await result
+        def one(key: str, alive: bool) -> Awaitable[None] | None:
+            return callback(key.rsplit("/", 1)[-1], alive)
 
-        task = self._spawn(pump(), f"bus:{keyexpr}")
-        handle = self._transport.watch_liveliness(keyexpr, inbox.put)
-        return self._keep(Subscription(keyexpr, handle, task, self._forget))
+        return self._start(f"{self.prefix}/{ALIVE}/*", one, DEFAULT_CAPACITY,
+                           self._transport.watch_liveliness, callback)
+
+    def _start(self, keyexpr: str, one: ItemHandler[V], capacity: int,
+               declare: Callable[[str, Callable[[str, V], None]], Handle],
+               handler: Callable[..., object]) -> Subscription:
+        name = f"bus:{keyexpr}"
+        delivery: Delivery[V] = Delivery(
+            self._loop, capacity, self._counter(keyexpr), one,
+            in_task=inspect.iscoroutinefunction(handler),
+            spawn=lambda coro: self._spawn(coro, name),
+            on_failure=lambda exc: self._failed(name, exc))
+        sub = Subscription(keyexpr, declare(keyexpr, delivery.inbox.put), delivery, self._forget)
+        self._subscriptions.append(sub)
+        return sub
 
     # --- bookkeeping -----------------------------------------------------------------------
 
     def statistics(self) -> BusStatistics:
         """Sent, received, invalid and dropped counts per key expression."""
-        return BusStatistics({k: c.freeze() for k, c in self._counters.items()})
+        return BusStatistics({k: TopicStatistics(c.sent, c.received, c.invalid, c.dropped)
+                              for k, c in self._counters.items()})
 
     def close(self) -> None:
         """Stop every subscription and close the transport (idempotent)."""
@@ -318,19 +248,15 @@ class Bus:
         finally:
             self._transport.close()
 
-    def _keep(self, sub: Subscription) -> Subscription:
-        self._subscriptions.append(sub)
-        return sub
-
     def _forget(self, sub: Subscription) -> None:
         # A closed subscription leaves the list, or an agent that resubscribes often would leak.
         with contextlib.suppress(ValueError):
             self._subscriptions.remove(sub)
 
-    def _counter(self, key: str) -> _Counters:
+    def _counter(self, key: str) -> Counters:
         counters = self._counters.get(key)
         if counters is None:
-            counters = self._counters[key] = _Counters()
+            counters = self._counters[key] = Counters()
         return counters
 
     def _complain(self, keyexpr: str, model: type[Message], exc: ValidationError) -> None:
@@ -352,13 +278,14 @@ class Bus:
 
     def _task_done(self, task: asyncio.Task[None]) -> None:
         self._tasks.discard(task)
-        if not task.cancelled() and task.exception() is not None:
-            # A handler raised: exceptions always propagate, so fail the agent loudly.
-            exc = task.exception()
-            assert exc is not None
-            log.error("%s: subscription %s failed: %r", self.sender, task.get_name(), exc)
-            if self._on_error is not None:
-                self._on_error(exc)
+        if not task.cancelled() and (exc := task.exception()) is not None:
+            self._failed(task.get_name(), exc)
+
+    def _failed(self, name: str, exc: BaseException) -> None:
+        # A handler raised: exceptions always propagate, so fail the agent loudly.
+        log.error("%s: subscription %s failed: %r", self.sender, name, exc)
+        if self._on_error is not None:
+            self._on_error(exc)
 
 
 # --- stamping without re-validation -------------------------------------------------------
@@ -389,6 +316,7 @@ def _with_header(msg: M, header: Header) -> M:
     fields["header"] = header
     _setattr(copy, "__dict__", fields)
     _setattr(copy, "__pydantic_fields_set__", msg.__pydantic_fields_set__ | _WITH_HEADER)
-    _setattr(copy, "__pydantic_extra__", msg.__pydantic_extra__)
-    _setattr(copy, "__pydantic_private__", msg.__pydantic_private__)
+    extra, private = msg.__pydantic_extra__, msg.__pydantic_private__  # None for our models
+    _setattr(copy, "__pydantic_extra__", None if extra is None else dict(extra))
+    _setattr(copy, "__pydantic_private__", None if private is None else dict(private))
     return copy

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Generic, TypeVar
 
 from protocol import messages as m
@@ -49,6 +50,8 @@ PREFIX = "boxpush"
 #: Liveliness tokens live here: ``boxpush/<run>/alive/<agent-id>``.
 ALIVE = "alive"
 _RUN_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
+#: An agent id fills one key chunk: no '/', no wildcard.
+_ID = re.compile(r"^[A-Za-z0-9_.-]+$")
 
 
 def validate_run_name(run: str) -> str:
@@ -88,8 +91,9 @@ class Topic(Generic[M]):
     def key(self, run: str, id: str | None = None) -> str:
         """The concrete key of this topic in ``run`` (``id`` fills the placeholder)."""
         if self.per_agent:
-            if not id:
-                raise ValueError(f"topic {self.suffix!r} needs an id")
+            if not id or not _ID.match(id):
+                raise ValueError(f"topic {self.suffix!r} needs an id of letters, digits, "
+                                 f"'_', '.', '-' (a single key chunk), not {id!r}")
             return f"{run_prefix(run)}/{self.suffix.replace('{id}', id)}"
         if id is not None:
             raise ValueError(f"topic {self.suffix!r} takes no id")
@@ -106,6 +110,7 @@ class Topic(Generic[M]):
         return match.group(1) if match and self.per_agent else None
 
 
+@lru_cache(maxsize=1024)
 def _topic_regex(pattern: str) -> re.Pattern[str]:
     return re.compile("^" + re.escape(pattern).replace(r"\*", "([^/]+)") + "$")
 

@@ -1,4 +1,6 @@
-"""Test-only agents, started like any other: ``python -m agents.process tests.e2e.probe_agents:Echo``.
+"""Test-only agents, started like any other agent.
+
+``python -m agents.process tests.e2e.probe_agents:Echo --run R --connect ENDPOINT``
 
 They exchange real protocol messages so that the end-to-end tests exercise typed traffic between
 processes, and each reports its bus counters in its heartbeat ``info`` (``sent``, ``received``,
@@ -10,7 +12,8 @@ see from outside what the agent rejected.
 * :class:`Echo` answers every ``Command`` with a ``Begin`` of the same term and round, stamped
   with the command's sim time;
 * :class:`Stubborn` ignores the stop request in ``run`` and records, in the file given by
-  ``--out``, whether ``run`` had ended when ``teardown`` began.
+  ``--out``, whether ``run`` had ended when ``teardown`` began;
+* :class:`Faulty` cannot say what it is doing: its ``heartbeat_info`` raises.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ from agents.runtime import Agent, AgentOptions
 from protocol.messages import Assignment, Begin, Command, Ready
 from protocol.topics import BEGIN, COMMAND, READY
 
-__all__ = ["Commander", "Echo", "Stubborn"]
+__all__ = ["Commander", "Echo", "Faulty", "Stubborn"]
 
 
 class _Counting(Agent):
@@ -74,11 +77,19 @@ class Stubborn(_Counting):
 
     async def run(self) -> None:
         try:
-            while True:
-                await asyncio.sleep(0.05)
+            await asyncio.Event().wait()  # never set: only cancellation ends this
         finally:
             self.run_ended = True
 
     async def teardown(self) -> None:
         if self.options.out is not None:
             self.options.out.write_text(json.dumps({"run_ended_first": self.run_ended}))
+
+
+class Faulty(Agent):
+    """Its heartbeat fails: the process must fail, not live on without a heartbeat."""
+
+    kind = "probe-faulty"
+
+    def heartbeat_info(self) -> dict[str, str | int | float | bool | None]:
+        raise RuntimeError("heartbeat_info is broken")

@@ -8,6 +8,7 @@ is up must exit after SIGTERM. The probe agents are in ``probe_agents.py`` besid
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import os
 import queue
@@ -15,7 +16,7 @@ import signal
 import subprocess
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Awaitable, Callable, Iterator
 from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING, Any
@@ -36,7 +37,8 @@ if TYPE_CHECKING:
 
 RUN = "bus-e2e"
 PROBES = "tests.e2e.probe_agents"
-COMMANDER, ECHO, STUBBORN = (f"{PROBES}:{name}" for name in ("Commander", "Echo", "Stubborn"))
+COMMANDER, ECHO, STUBBORN, FAULTY = (
+    f"{PROBES}:{name}" for name in ("Commander", "Echo", "Stubborn", "Faulty"))
 #: SIGTERM → exit: the issue's limit, for an agent that is up.
 EXIT_WITHIN_S = 2.0
 #: How long one attempt of a handshake waits before it sends again.
@@ -121,26 +123,23 @@ class Inbox:
         self.items.append(msg)
         self._changed.set()
 
-    async def until(self, done: Callable[[list[Any]], bool], timeout: float) -> bool:
-        """Wait until ``done(items)``; False when ``timeout`` passed first."""
-        try:
-            async with asyncio.timeout(timeout):
-                while not done(self.items):
-                    self._changed.clear()
-                    await self._changed.wait()
-        except TimeoutError:
-            return False
-        return True
+    async def until(self, done: Callable[[list[Any]], bool]) -> None:
+        """Wait until ``done(items)`` (the caller bounds the wait)."""
+        while not done(self.items):
+            self._changed.clear()
+            await self._changed.wait()
 
 
-async def handshake(send: Callable[[], object], arrived: Callable[[float], Any]) -> None:
+async def handshake(send: Callable[[], object], answered: Callable[[], Awaitable[None]]) -> None:
     """Send until the first answer arrives: the agents' publishers may not have learned of
     the newest subscriber yet, and a first message can go nowhere."""
     deadline = time.monotonic() + EVENT_TIMEOUT_S
     while time.monotonic() < deadline:
         send()
-        if await arrived(RETRY_S):
-            return
+        with contextlib.suppress(TimeoutError):
+            async with asyncio.timeout(RETRY_S):
+                await answered()
+                return
     raise TimeoutError("no answer to the handshake")
 
 
@@ -160,14 +159,17 @@ def test_typed_messages_round_trip_between_agents(
             bus.subscribe(COMMAND, commands)
             bus.subscribe(BEGIN, begins)
             await handshake(lambda: bus.publish(READY, Ready(term=1, round=0, robot="robot-1")),
-                            lambda t: begins.until(lambda b: len(b) > 0, t))
+                            lambda: begins.until(lambda b: len(b) > 0))
             before = time.time()
             for n in rounds:
                 bus.publish(READY, Ready(term=2, round=n, robot=f"robot-{n}"))
             for inbox in (commands, begins):  # two streams: either may be complete first
-                got_all = await inbox.until(
-                    lambda ms: [m.round for m in ms if m.term == 2] == rounds, EVENT_TIMEOUT_S)
-                assert got_all, f"received: {[(m.term, m.round) for m in inbox.items]}"
+                try:
+                    async with asyncio.timeout(EVENT_TIMEOUT_S):
+                        await inbox.until(
+                            lambda ms: [m.round for m in ms if m.term == 2] == rounds)
+                except TimeoutError:
+                    pytest.fail(f"received only {[(m.term, m.round) for m in inbox.items]}")
             return commands.items, begins.items, before, time.time()
         finally:
             bus.close()
@@ -255,10 +257,7 @@ def _info(payload: bytes) -> dict[str, Any]:
 
 #: Every kind the process entry knows, and the probes. Registered kinds start with defaults.
 KINDS_TO_STOP = [
-    pytest.param("world", marks=pytest.mark.xfail(
-        reason="at --speed max with no robot the world ticks without yielding to its loop, "
-               "so SIGTERM waits for the time limit", strict=False)),
-    *sorted(set(KINDS) - {"world"}), COMMANDER, ECHO, STUBBORN,
+    *sorted(KINDS), COMMANDER, ECHO, STUBBORN,
 ]
 
 
@@ -301,3 +300,10 @@ def test_sigkill_makes_the_token_vanish(
     proc.send_signal(signal.SIGKILL)
     token.wait(present=False)
     assert proc.wait(timeout=EVENT_TIMEOUT_S) == -signal.SIGKILL
+
+
+def test_a_failing_heartbeat_fails_the_agent(processes: Processes) -> None:
+    # A heartbeat task that died silently would leave a healthy-looking token and no heartbeat.
+    proc = processes.agent(FAULTY, run=RUN, agent_id="faulty")
+    assert proc.wait(timeout=EVENT_TIMEOUT_S) == 1
+    assert "heartbeat_info is broken" in processes.log("faulty")

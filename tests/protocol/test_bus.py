@@ -9,6 +9,7 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import logging
+import math
 import threading
 import time
 from collections.abc import Callable, Coroutine
@@ -17,8 +18,8 @@ from typing import Any, TypeVar
 import pytest
 
 from protocol.bus import Bus, BusStatistics, TopicStatistics
-from protocol.codec import encode
-from protocol.messages import Command, Drive, Heartbeat, Ready
+from protocol.codec import decode, encode
+from protocol.messages import Command, Drive, Header, Heartbeat, Ready
 from protocol.topics import COMMAND, DRIVE, HEARTBEAT, READY
 from protocol.transport import MemoryNetwork, MemoryTransport
 
@@ -95,6 +96,35 @@ def test_publish_stamps_the_header() -> None:
     run(body())
 
 
+def test_stamped_messages_equal_validated_ones() -> None:
+    # Stamping skips validation for speed: the result must be indistinguishable from a model
+    # built the validated way, and survive the wire unchanged.
+    async def body() -> None:
+        _, alice, _ = pair()
+        alice.sim_time = 3
+        sent = alice.publish(COMMAND, Command(term=1, round=0, assignments=[]))
+        header = Header(sender="alice", seq=1, sim_time=3.0, wall_time=sent.header.wall_time)
+        expected = Command(term=1, round=0, assignments=[], header=header)
+        assert sent == expected
+        assert sent.model_fields_set == {"term", "round", "assignments", "header"}
+        assert sent.header.model_fields_set == expected.header.model_fields_set
+        assert decode(Command, encode(sent)) == sent
+        assert type(sent.header.sim_time) is float
+
+    run(body())
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -1.0])
+def test_sim_time_must_be_finite_and_non_negative(bad: float) -> None:
+    async def body() -> None:
+        _, alice, _ = pair()
+        with pytest.raises(ValueError, match="sim_time"):
+            alice.sim_time = bad
+        assert alice.sim_time == 0.0
+
+    run(body())
+
+
 def test_sequence_numbers_span_topics() -> None:
     async def body() -> None:
         _, alice, _ = pair()
@@ -161,6 +191,50 @@ def test_sync_and_async_handlers_see_everything_in_order() -> None:
             alice.publish(READY, ready(i))
         assert [r.round for r in await sync_got.until(50)] == list(range(50))
         assert [r.round for r in await async_got.until(50)] == list(range(50))
+
+    run(body())
+
+
+def test_awaitables_from_plain_handlers_finish_in_order() -> None:
+    # A plain function may return an awaitable: it finishes before the next message starts.
+    async def body() -> None:
+        _, alice, bob = pair()
+        got, busy = Collector(), [0]
+
+        async def work(msg: Ready) -> None:
+            busy[0] += 1
+            assert busy[0] == 1, "two handlers at once"
+            await asyncio.sleep(0.001 if msg.round % 2 else 0)
+            busy[0] -= 1
+            got(msg)
+
+        bob.subscribe(READY, lambda msg: work(msg))
+        for i in range(30):
+            alice.publish(READY, ready(i))
+        await got.until(15)
+        for i in range(30, 40):  # arrive while a task is delivering: it takes them on
+            alice.publish(READY, ready(i))
+        assert [r.round for r in await got.until(40)] == list(range(40))
+        alice.publish(READY, ready(40))  # and back to the callbacks
+        assert [r.round for r in await got.until(41)][-1] == 40
+
+    run(body())
+
+
+def test_a_handler_can_close_its_own_subscription() -> None:
+    async def body() -> None:
+        _, alice, bob = pair()
+        got = Collector()
+
+        def once(msg: Ready) -> None:
+            got(msg)
+            sub.close()
+
+        sub = bob.subscribe(READY, once)
+        for i in range(5):
+            alice.publish(READY, ready(i))
+        await settle(alice)
+        assert [r.round for r in got.items] == [0]
 
     run(body())
 
@@ -257,7 +331,8 @@ def test_full_inbox_drops_the_oldest_and_counts() -> None:
     run(body())
 
 
-def test_handler_failure_is_reported() -> None:
+@pytest.mark.parametrize("kind", ["plain", "async"])
+def test_handler_failure_is_reported(kind: str) -> None:
     async def body() -> None:
         net = MemoryNetwork()
         failures: list[BaseException] = []
@@ -273,10 +348,17 @@ def test_handler_failure_is_reported() -> None:
         def broken(msg: Ready) -> None:
             raise RuntimeError(f"cannot handle round {msg.round}")
 
-        bob.subscribe(READY, broken)
+        async def broken_async(msg: Ready) -> None:
+            broken(msg)
+
+        bob.subscribe(READY, broken if kind == "plain" else broken_async)
         alice.publish(READY, ready(3))
+        alice.publish(READY, ready(4))
         await failed.wait()
-        assert [str(exc) for exc in failures] == ["cannot handle round 3"]
+        await settle(alice)
+        alice.publish(READY, ready(5))
+        await settle(alice)
+        assert [str(exc) for exc in failures] == ["cannot handle round 3"]  # then no more
 
     run(body())
 

@@ -6,12 +6,12 @@ import importlib
 import json
 import math
 import pkgutil
+from pathlib import Path
 from typing import Any
 
 import pytest
 from pydantic import ValidationError
 
-import protocol
 from protocol import messages as m
 from protocol import topics as t
 from protocol.codec import DecodeError, decode, encode, schema_bytes, schema_name
@@ -213,7 +213,10 @@ def test_invalid_run_names(run: str) -> None:
 
 def protocol_modules() -> list[str]:
     """Every module of the ``protocol`` package (those added later are checked too)."""
-    return sorted(f"protocol.{info.name}" for info in pkgutil.iter_modules(protocol.__path__))
+    # Listed from the package's own folder, not ``protocol.__path__``: with ``tests/`` on
+    # sys.path (conftest) ``tests/protocol`` can shadow the package as a namespace portion.
+    folder = Path(m.__file__).parent
+    return sorted(f"protocol.{info.name}" for info in pkgutil.iter_modules([str(folder)]))
 
 
 @pytest.mark.parametrize("name", protocol_modules())
