@@ -19,13 +19,14 @@ from __future__ import annotations
 import asyncio
 import logging
 import time
+from concurrent.futures import ThreadPoolExecutor
 from typing import Literal
 
 from agents.runtime import Agent, AgentOptions
 from agents.world_messages import camera_frame, ground_truth, sense_message, to_command
 from protocol import messages as m
 from protocol import topics as t
-from world.physics import World
+from world.physics import Snapshot, World
 from world.scenario import Goal, Scenario, load_scenario, resolve
 
 __all__ = ["REPLY_TIMEOUT_S", "UNRESPONSIVE_AFTER", "Simulator"]
@@ -70,6 +71,8 @@ class Simulator(Agent):
         self._goal: Goal | None = None
         self._last_goal_sent = -GOAL_REPEAT_S
         self._frames = 0
+        self._camera = ThreadPoolExecutor(max_workers=1, thread_name_prefix="camera")
+        self._camera_closed = False
         physics = self.scenario.physics
         self._camera_every = max(1, round(physics.control_rate / physics.camera_rate))
 
@@ -81,6 +84,11 @@ class Simulator(Agent):
         self.bus.watch_alive(self._on_alive)
         for note in self.resolved.notes:
             log.warning("%s", note)
+
+    async def teardown(self) -> None:
+        """Stop the camera worker (frames still being drawn are not published)."""
+        self._camera_closed = True
+        self._camera.shutdown(wait=False, cancel_futures=True)
 
     def heartbeat_info(self) -> dict[str, str | int | float | bool | None]:
         """Tick, sim time, and which robots are not being waited for."""
@@ -136,22 +144,41 @@ class Simulator(Agent):
         await self.stopping.wait()
 
     def _publish_tick(self) -> None:
-        snap = self.world.snapshot()
-        self.bus.publish(t.GROUND_TRUTH, ground_truth(snap))
-        if self.world.tick % self._camera_every == 0:
-            frame = camera_frame(snap, self.resolved, self._frames, self.camera_scale,
-                                 self.camera_encoding)
-            self.bus.publish(t.CAMERA, frame, droppable=True)
-            self._frames += 1
-        if (snap.goal != self._goal
-                or self.world.sim_time - self._last_goal_sent >= GOAL_REPEAT_S):
-            self._publish_goal()
+        # Senses first: the robots' replies are this tick's critical path, so they start
+        # computing while the world renders and publishes what nobody waits for.
         waiting = {r for r in self.world.robot_ids
                    if r in self._alive and self._missed.get(r, 0) < UNRESPONSIVE_AFTER}
         self._missing = set(waiting)
         self._replies_in.clear()
         for rid in self.world.robot_ids:
             self.bus.publish(t.SENSE, sense_message(self.world.sense(rid)), id=rid)
+        snap = self.world.snapshot()
+        self.bus.publish(t.GROUND_TRUTH, ground_truth(snap))
+        if self.world.tick % self._camera_every == 0:
+            self._render(snap)
+        if (snap.goal != self._goal
+                or self.world.sim_time - self._last_goal_sent >= GOAL_REPEAT_S):
+            self._publish_goal()
+
+    def _render(self, snap: Snapshot) -> None:
+        # Rendering and PNG encoding run on one worker thread (zlib and numpy release the GIL),
+        # overlapping the robots' replies; one worker keeps the frames in order, and the frame
+        # is published from the loop, where the bus lives. The snapshot is immutable, so the
+        # picture is that of this tick whenever it is drawn.
+        job = asyncio.get_running_loop().run_in_executor(
+            self._camera, camera_frame, snap, self.resolved, self._frames, self.camera_scale,
+            self.camera_encoding)
+        job.add_done_callback(lambda done: self._publish_frame(done, snap.sim_time))
+        self._frames += 1
+
+    def _publish_frame(self, job: asyncio.Future[m.CameraFrame], sim_time: float) -> None:
+        if job.cancelled() or self._camera_closed:
+            return
+        now, self.bus.sim_time = self.bus.sim_time, sim_time  # stamped with the frame's time
+        try:
+            self.bus.publish(t.CAMERA, job.result(), droppable=True)
+        finally:
+            self.bus.sim_time = now
 
     async def _await_replies(self, within: float) -> None:
         if not self._missing:

@@ -40,14 +40,18 @@ def spawn(args: list[str]) -> subprocess.Popen[bytes]:
                             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE)
 
 
-async def measure_processes(scenario: Path, sim_seconds: float, encoding: str) -> float:
+async def measure_processes(scenario: Path, sim_seconds: float, encoding: str,
+                            mode: str) -> float:
     endpoint = free_endpoint()
     router = spawn(["agents.router", "--listen", endpoint])
     assert router.stdout is not None
     router.stdout.readline()  # "ready …": the router listens
     run = "bench-world"
     robots = ["robot-1", "robot-2", "robot-3"]
-    common = ["--run", run, "--connect", endpoint, "--scenario", str(scenario), "--seed", "1"]
+    common = ["--run", run, "--connect", endpoint, "--scenario", str(scenario), "--seed", "1",
+              "--mode", mode]
+    if mode == "peer":  # peers also link to each other directly, on ephemeral loopback ports
+        common += ["--listen", "tcp/127.0.0.1:0"]
     params = ["--param", f"expect={','.join(robots)}"]
     params += ["--param", f"camera_encoding={encoding}"]
     procs = [spawn(["agents.process", "world", "--id", "world", "--speed", "max",
@@ -100,9 +104,12 @@ def main() -> None:
     p.add_argument("--sim-seconds", type=float, default=60.0)
     p.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "paper.toml")
     p.add_argument("--camera-encoding", choices=["png", "rgb8"], default="png")
+    p.add_argument("--mode", choices=["client", "peer"], default="client",
+                   help="how the agents join: clients of the router, or peers")
     args = p.parse_args()
     physics = measure_physics(args.scenario, args.sim_seconds)
-    full = asyncio.run(measure_processes(args.scenario, args.sim_seconds, args.camera_encoding))
+    full = asyncio.run(measure_processes(args.scenario, args.sim_seconds, args.camera_encoding,
+                                         args.mode))
     print(f"physics + sensing alone, in process : {physics:8.1f} sim s / wall s")
     print(f"world + 3 scripted robot processes  : {full:8.1f} sim s / wall s  "
           f"(target >= 50; {full / physics:.2f}x of physics alone)")

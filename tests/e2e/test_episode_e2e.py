@@ -8,7 +8,9 @@ leader per term; the episode ends with ``Done`` and the box at the goal.
 from __future__ import annotations
 
 import json
+import math
 import socket
+import statistics
 import subprocess
 import sys
 from collections import defaultdict
@@ -82,6 +84,27 @@ def check_protocol(path: Path) -> int:
     return begun
 
 
+def vision_errors(path: Path) -> tuple[float, float, float]:
+    """Mean box position error, mean box heading error (deg, mod 180) and mean robot position
+    error of every ``WorldState`` against the ``GroundTruth`` of the same sim time."""
+    truth = {round(msg["header"]["sim_time"], 6): msg
+             for _, _, msg in messages(path, "GroundTruth")}
+    box_err, turn_err, robot_err = [], [], []
+    for _, _, est in messages(path, "WorldState"):
+        true = truth.get(round(est["header"]["sim_time"], 6))
+        if true is None or est["stale"] or est["box"] is None:
+            continue
+        b, tb = est["box"], true["box"]
+        box_err.append(math.hypot(b["x"] - tb["x"], b["y"] - tb["y"]))
+        turn = (b["theta"] - tb["theta"] + math.pi / 2) % math.pi - math.pi / 2
+        turn_err.append(abs(math.degrees(turn)))
+        where = {r["id"]: r for r in true["robots"]}
+        robot_err += [math.hypot(r["x"] - where[r["id"]]["x"], r["y"] - where[r["id"]]["y"])
+                      for r in est["robots"]]
+    assert len(box_err) > 100, "too few WorldStates matched to ground truth"
+    return (statistics.fmean(box_err), statistics.fmean(turn_err), statistics.fmean(robot_err))
+
+
 @pytest.mark.parametrize("scenario, seed", [("paper", 1), ("goal-change", 2)])
 def test_episode_reaches_goal_and_log_shows_protocol(tmp_path: Path, scenario: str,
                                                      seed: int) -> None:
@@ -91,3 +114,5 @@ def test_episode_reaches_goal_and_log_shows_protocol(tmp_path: Path, scenario: s
     assert check_protocol(out) == summary["rounds"] or check_protocol(out) > 0
     truth = messages(out, "GroundTruth")
     assert truth[-1][2]["complete"], "ground truth does not agree that the box is at the goal"
+    box, turn, robots = vision_errors(out)
+    assert box <= 1.0 and turn <= 2.0 and robots <= 1.5, (box, turn, robots)
