@@ -16,7 +16,9 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import os
 import signal
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
@@ -223,6 +225,22 @@ def run_agent(agent: Agent) -> int:
         return await _live(agent, failure)
 
     try:
-        return asyncio.run(main())
+        with asyncio.Runner(loop_factory=_loop_factory()) as runner:
+            return runner.run(main())
     except KeyboardInterrupt:  # a second Ctrl-C while shutting down
         return 0
+
+
+def _loop_factory() -> Callable[[], asyncio.AbstractEventLoop] | None:
+    """uvloop's event loop when it is installed and not switched off (``BOXPUSH_LOOP=asyncio``).
+
+    Agents spend most of their time waking up for small messages from zenoh's threads; uvloop's
+    cross-thread wake-up and I/O polling are several times cheaper than the default loop's.
+    """
+    if os.environ.get("BOXPUSH_LOOP", "uvloop") != "uvloop":
+        return None
+    try:
+        import uvloop
+    except ImportError:
+        return None
+    return uvloop.new_event_loop
