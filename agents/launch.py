@@ -85,7 +85,9 @@ def episode_spec(run: str, endpoint: str, *, robots: int, scenario: Path | None,
         common += ("--scenario", str(scenario))
     robot_ids = [f"robot-{i}" for i in range(1, robots + 1)]
     expected = ",".join(["vision", "learner", "recorder", *robot_ids])
-    learner_args = common + (("--param", f"knowledge={knowledge}") if knowledge else ())
+    # The knowledge base lives next to the log unless the user names one to accumulate into.
+    kb = knowledge or out.with_suffix(".knowledge.json")
+    learner_args = common + ("--param", f"knowledge={kb}")
     agents = [
         AgentSpec("recorder", "recorder", (*common, "--out", str(out)), critical=True),
         AgentSpec("world", "world", (*common, "--speed", speed, "--param", f"expect={expected}"),
