@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import asyncio
 import signal
-import socket
 from dataclasses import replace
 from pathlib import Path
 
 import pytest
+from support import free_endpoint
 
 from agents.launch import RestartPolicy, episode_spec
 from agents.supervisor import Supervisor
@@ -19,11 +19,6 @@ ROOT = Path(__file__).resolve().parents[2]
 EXIT_WITHIN_S = 2.0
 EVENT_TIMEOUT_S = 60.0
 
-
-def free_endpoint() -> str:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
 def never_restart(tmp_path: Path) -> Supervisor:

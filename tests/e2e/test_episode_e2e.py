@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import math
-import socket
 import statistics
 import subprocess
 import sys
@@ -19,14 +18,10 @@ from typing import Any
 
 import pytest
 from mcap.reader import make_reader
+from support import free_endpoint
 
 ROOT = Path(__file__).resolve().parents[2]
 
-
-def free_endpoint() -> str:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
 def run_episode(tmp_path: Path, scenario: str, seed: int) -> tuple[dict[str, Any], Path]:

@@ -5,10 +5,11 @@ the summary records what was done. (Recovery itself is the fault-tolerance issue
 from __future__ import annotations
 
 import json
-import socket
 import subprocess
 import sys
 from pathlib import Path
+
+from support import free_endpoint
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -31,11 +32,6 @@ fault = "cont"
 agent = "learner"
 """
 
-
-def free_endpoint() -> str:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
 def test_scheduled_faults_are_applied_at_their_sim_time(tmp_path: Path) -> None:

@@ -4,21 +4,16 @@ from __future__ import annotations
 
 import asyncio
 import signal
-import socket
 from pathlib import Path
 
 import pytest
+from support import free_endpoint
 
 from agents.launch import AgentSpec, LaunchSpec, RestartPolicy
 from agents.supervisor import AgentFailedToStart, Supervisor
 
 EVENT_TIMEOUT_S = 60.0
 
-
-def free_endpoint() -> str:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
 def spec(*agents: AgentSpec) -> LaunchSpec:
