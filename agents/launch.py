@@ -87,7 +87,7 @@ def episode_spec(run: str, endpoint: str, *, robots: int, scenario: Path | None,
     expected = ",".join(["vision", "learner", "recorder", *robot_ids])
     # The knowledge base lives next to the log unless the user names one to accumulate into.
     kb = knowledge or out.with_suffix(".knowledge.json")
-    learner_args = common + ("--param", f"knowledge={kb}")
+    learner_args = (*common, "--param", f"knowledge={kb}")
     agents = [
         AgentSpec("recorder", "recorder", (*common, "--out", str(out)), critical=True),
         AgentSpec("world", "world", (*common, "--speed", speed, "--param", f"expect={expected}"),
