@@ -15,12 +15,14 @@ from __future__ import annotations
 import argparse
 import asyncio
 import math
+import os
 import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+from agents.lifetime import PARENT_ENV
 from protocol import messages as m
 from protocol import topics as t
 from protocol.bus import Bus
@@ -36,8 +38,10 @@ def free_endpoint() -> str:
 
 
 def spawn(args: list[str]) -> subprocess.Popen[bytes]:
+    # The parent-death signal takes the children down with this process, however it ends.
+    env = {**os.environ, PARENT_ENV: str(os.getpid())}
     return subprocess.Popen([sys.executable, "-m", *args], cwd=ROOT, start_new_session=True,
-                            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE)
+                            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, env=env)
 
 
 async def measure_processes(scenario: Path, sim_seconds: float, encoding: str,

@@ -22,6 +22,7 @@ from typing import IO
 
 import zenoh
 
+from agents.lifetime import PARENT_ENV
 from protocol.transport import TransportConfig
 
 __all__ = [
@@ -52,12 +53,17 @@ def free_endpoint() -> str:
         return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
+#: Children in their own sessions die with the test process even if it is killed (the
+#: agents' and the router's parent-death signal), so a killed test run leaves nothing behind.
+CHILD_ENV = {**os.environ, PARENT_ENV: str(os.getpid())}
+
+
 def spawn(args: Sequence[str], log: Path, *, stdout: int | IO[bytes] | None = None
           ) -> subprocess.Popen[bytes]:
     """Start ``python args…`` in its own session, stderr (and stdout unless given) to ``log``."""
     with log.open("ab") as sink:
         return subprocess.Popen(
-            [sys.executable, *args], cwd=ROOT, start_new_session=True,
+            [sys.executable, *args], cwd=ROOT, start_new_session=True, env=CHILD_ENV,
             stdin=subprocess.DEVNULL, stdout=sink if stdout is None else stdout, stderr=sink)
 
 
