@@ -67,12 +67,17 @@ async def measure_processes(scenario: Path, sim_seconds: float, encoding: str,
     marks: list[tuple[float, float]] = []
     done = asyncio.Event()
 
-    def on_truth(msg: m.GroundTruth) -> None:
-        marks.append((time.perf_counter(), msg.header.sim_time))
-        if msg.header.sim_time >= 2.0 + sim_seconds:
+    # The world's own heartbeat (5 Hz wall) carries its sim time: following it, rather than
+    # decoding every GroundTruth, keeps the measuring process from competing for the 2 cores.
+    def on_heartbeat(msg: m.Heartbeat) -> None:
+        sim_time = msg.info.get("sim_time")
+        if not isinstance(sim_time, float | int):
+            return
+        marks.append((msg.header.wall_time, float(sim_time)))
+        if sim_time >= 2.0 + sim_seconds:
             done.set()
 
-    bus.subscribe(t.GROUND_TRUTH, on_truth)
+    bus.subscribe(t.HEARTBEAT, on_heartbeat, id="world")
     try:
         await asyncio.wait_for(done.wait(), 600)
     finally:
@@ -105,7 +110,7 @@ def measure_physics(scenario: Path, sim_seconds: float) -> float:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--sim-seconds", type=float, default=60.0)
+    p.add_argument("--sim-seconds", type=float, default=120.0)
     p.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "paper.toml")
     p.add_argument("--camera-encoding", choices=["png", "rgb8"], default="png")
     p.add_argument("--mode", choices=["client", "peer"], default="client",
