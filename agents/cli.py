@@ -106,15 +106,15 @@ def run(
         if seed_value < 0:
             raise ValueError(f"--seed must be >= 0, not {seed_value}")
         # Resolving here draws every pose now: a scenario with no room fails before any start.
-        notes = resolve(loaded.model_copy(update={"seed": seed_value})).notes
+        resolved = resolve(loaded.model_copy(update={"seed": seed_value}))
         name = validate_run_name(run_name or f"{path.stem}-{seed_value}")
     except (ScenarioError, ValueError) as exc:
         typer.echo(f"boxpush run: {exc}", err=True)
         raise typer.Exit(2) from None
     options = EpisodeOptions(
-        scenario_path=path, scenario=loaded, seed=seed_value, speed=speed, run=name,
+        scenario_path=path, resolved=resolved, seed=seed_value, speed=speed, run=name,
         endpoint=listen, out=out or Path("runs") / f"{name}.mcap", knowledge=knowledge,
-        json_output=as_json, notes=notes,
+        json_output=as_json,
     )
     code, summary = asyncio.run(_run_with_signals(options, run_episode))
     if as_json:

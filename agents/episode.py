@@ -13,6 +13,7 @@ import math
 import signal
 import time
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -20,23 +21,11 @@ from agents.supervisor import Supervisor
 from protocol import messages as m
 from protocol import topics as t
 from protocol.bus import Bus
+from world.scenario import FaultEvent
 
-__all__ = ["EpisodeMonitor", "FaultEvent", "Progress", "Summary"]
+__all__ = ["EpisodeMonitor", "Progress", "Summary"]
 
 _SIGNALS = {"kill": signal.SIGKILL, "stop": signal.SIGSTOP, "cont": signal.SIGCONT}
-
-
-@dataclass(frozen=True)
-class FaultEvent:
-    """``fault`` ("kill" | "stop" | "cont") for ``agent`` at sim time ``at``."""
-
-    at: float
-    fault: str
-    agent: str
-
-    def __post_init__(self) -> None:
-        if self.fault not in _SIGNALS:
-            raise ValueError(f"fault {self.fault!r} is not one of {', '.join(_SIGNALS)}")
 
 
 @dataclass
@@ -84,7 +73,7 @@ class EpisodeMonitor:
     """Follows the episode on ``bus`` and injects ``faults`` through ``supervisor``."""
 
     def __init__(self, bus: Bus, supervisor: Supervisor, summary: Summary,
-                 faults: list[FaultEvent], time_limit: float) -> None:
+                 faults: Sequence[FaultEvent], time_limit: float) -> None:
         self.bus = bus
         self.supervisor = supervisor
         self.summary = summary

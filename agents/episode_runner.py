@@ -8,9 +8,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
-from agents.episode import EpisodeMonitor, FaultEvent, Progress, Summary
+from agents.episode import EpisodeMonitor, Progress, Summary
 from agents.launch import episode_spec
 from agents.supervisor import Supervisor, SupervisorError
+from world.scenario import FaultEvent, ResolvedScenario
 
 __all__ = ["EpisodeOptions", "format_progress", "format_summary", "run_episode"]
 
@@ -23,7 +24,8 @@ class EpisodeOptions:
     """What ``boxpush run`` was asked to do."""
 
     scenario_path: Path
-    scenario: Any  # world.scenario.Scenario; Any keeps this module free of world imports
+    #: The scenario with ``seed`` applied and every pose drawn (faults and notes come from it).
+    resolved: ResolvedScenario
     seed: int
     speed: str
     run: str
@@ -31,13 +33,6 @@ class EpisodeOptions:
     out: Path
     knowledge: Path | None = None
     json_output: bool = False
-    #: Operator notes from resolving the scenario (e.g. a goal clamped off a wall).
-    notes: tuple[str, ...] = ()
-
-
-def _faults(scenario: Any) -> list[FaultEvent]:
-    return [FaultEvent(at=e.at, fault=e.fault, agent=e.agent)
-            for e in scenario.events if getattr(e, "fault", None)]
 
 
 def format_progress(p: Progress) -> str:
@@ -86,14 +81,14 @@ async def _status(monitor: EpisodeMonitor, stream: TextIO) -> None:
 async def run_episode(options: EpisodeOptions,
                       interrupted: asyncio.Event) -> tuple[int, dict[str, Any]]:
     """Start everything, follow the episode, stop everything; (exit code, summary)."""
-    scenario = options.scenario
+    scenario = options.resolved.scenario
     options.out.parent.mkdir(parents=True, exist_ok=True)
     spec = episode_spec(options.run, options.endpoint, robots=scenario.robots.count,
                         scenario=options.scenario_path, seed=options.seed, speed=options.speed,
                         out=options.out, knowledge=options.knowledge)
     summary = Summary(run=options.run, endpoint=options.endpoint, mcap=str(options.out),
                       seed=options.seed, scenario=str(options.scenario_path))
-    summary.notes += list(options.notes)
+    summary.notes += list(options.resolved.notes)
     supervisor = Supervisor(spec, options.out.with_suffix(".logs"))
     status: asyncio.Task[None] | None = None
     code = 1
@@ -107,8 +102,9 @@ async def run_episode(options: EpisodeOptions,
             return 0, summary.to_dict()
         starting.result()
         assert supervisor.bus is not None
-        monitor = EpisodeMonitor(supervisor.bus, supervisor, summary, _faults(scenario),
-                                 float(scenario.time_limit))
+        faults = [e for e in options.resolved.events if isinstance(e, FaultEvent)]
+        monitor = EpisodeMonitor(supervisor.bus, supervisor, summary, faults,
+                                 scenario.time_limit)
         monitor.start()
         if not options.json_output:
             status = asyncio.create_task(_status(monitor, sys.stderr))
