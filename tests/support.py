@@ -9,6 +9,7 @@ can be signalled, and killed as a group, without touching the test runner.
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import os
 import signal
@@ -18,7 +19,7 @@ import sys
 import threading
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 import zenoh
 
@@ -187,3 +188,22 @@ class Processes:
         """SIGKILL every group still around."""
         for proc in self.started:
             kill_group(proc)
+
+
+class Collector:
+    """A handler that keeps what it gets and lets a test wait for a count (no sleeps)."""
+
+    def __init__(self) -> None:
+        self.items: list[Any] = []
+        self._changed = asyncio.Event()
+
+    def __call__(self, item: Any) -> None:
+        self.items.append(item)
+        self._changed.set()
+
+    async def until(self, count: int) -> list[Any]:
+        """Wait until ``count`` items arrived; return them all."""
+        while len(self.items) < count:
+            self._changed.clear()
+            await self._changed.wait()
+        return self.items

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import pytest
+from support import Collector
 
 from agents import vision
 from agents.runtime import AgentOptions
@@ -41,25 +42,6 @@ def run(coro: Coroutine[Any, Any, T]) -> T:
 def heading_error(estimate: float, truth: float) -> float:
     """Absolute heading difference mod 180 degrees, in degrees."""
     return math.degrees(abs((estimate - truth + math.pi / 2) % math.pi - math.pi / 2))
-
-
-class Collector:
-    """A handler that keeps what it gets and lets a test wait for a count."""
-
-    def __init__(self) -> None:
-        self.items: list[Any] = []
-        self._changed = asyncio.Event()
-
-    def __call__(self, item: Any) -> None:
-        self.items.append(item)
-        self._changed.set()
-
-    async def until(self, count: int) -> list[Any]:
-        """Wait until ``count`` items arrived; return them all."""
-        while len(self.items) < count:
-            self._changed.clear()
-            await self._changed.wait()
-        return self.items
 
 
 class Harness:

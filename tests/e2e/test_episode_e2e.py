@@ -106,7 +106,10 @@ def test_episode_reaches_goal_and_log_shows_protocol(tmp_path: Path, scenario: s
     summary, out = run_episode(tmp_path, scenario, seed)
     assert summary["success"], summary
     assert summary["run"] == f"e2e-{scenario}-{seed}" and summary["endpoint"].startswith("tcp/")
-    assert check_protocol(out) == summary["rounds"] or check_protocol(out) > 0
+    # Every round that began passed the checks; a round can end before its Begin (re-planned on
+    # Blocked or a timeout), so at least one but at most all of the summary's rounds began.
+    begun = check_protocol(out)
+    assert 0 < begun <= summary["rounds"], (begun, summary["rounds"])
     truth = messages(out, "GroundTruth")
     assert truth[-1][2]["complete"], "ground truth does not agree that the box is at the goal"
     box, turn, robots = vision_errors(out)

@@ -16,6 +16,7 @@ from collections.abc import Callable, Coroutine
 from typing import Any, TypeVar
 
 import pytest
+from support import Collector
 
 from protocol.bus import Bus, BusStatistics, TopicStatistics
 from protocol.codec import decode, encode
@@ -36,25 +37,6 @@ def run(coro: Coroutine[Any, Any, T]) -> T:
 def ready(n: int) -> Ready:
     """A small valid message, distinguishable by ``round``."""
     return Ready(term=1, round=n, robot="robot-1")
-
-
-class Collector:
-    """A handler that keeps what it gets and lets a test wait for a count."""
-
-    def __init__(self) -> None:
-        self.items: list[Any] = []
-        self._changed = asyncio.Event()
-
-    def __call__(self, item: Any) -> None:
-        self.items.append(item)
-        self._changed.set()
-
-    async def until(self, count: int) -> list[Any]:
-        """Wait until ``count`` items arrived; return them."""
-        while len(self.items) < count:
-            self._changed.clear()
-            await self._changed.wait()
-        return self.items
 
 
 async def settle(bus: Bus) -> None:
