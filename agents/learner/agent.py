@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import math
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import replace
@@ -161,14 +162,13 @@ class LearnerAgent(Agent):
         target = decision.subgoal
         before = (exp.box_before.x, exp.box_before.y, exp.box_before.theta)
         after = (exp.box_after.x, exp.box_after.y, exp.box_after.theta)
-        d0 = ((before[0] - target[0]) ** 2 + (before[1] - target[1]) ** 2) ** 0.5
-        d1 = ((after[0] - target[0]) ** 2 + (after[1] - target[1]) ** 2) ** 0.5
+        d0 = math.dist(before[:2], target)
+        d1 = math.dist(after[:2], target)
         # The next state is the request's situation with the box where it went (same obstacles,
         # same goal unless it changed), so its bin is taken against the planner's next subgoal.
         next_state = replace(state, box=after, goal=(exp.goal.x, exp.goal.y),
                              goal_theta=exp.goal.theta)
-        reached = ((after[0] - exp.goal.x) ** 2 + (after[1] - exp.goal.y) ** 2) ** 0.5 \
-            <= s.goal.tolerance
+        reached = math.dist(after[:2], (exp.goal.x, exp.goal.y)) <= s.goal.tolerance
         pushes = [(a.theta, a.beta, a.force) for a in exp.assignments]
         obs = Observation.from_round(pushes, (s.box.size[0], s.box.size[1]), before, after,
                                      exp.duration or 1.0, self.params.push_cone) \
