@@ -10,9 +10,11 @@ Cases, each writing a real file in a temporary directory and finishing it (summa
   no validation. The baseline.
 * ``(b) recorder ingest``: :meth:`protocol.log.TrafficWriter.write` with ``time.time_ns()``,
   exactly what the recorder's subscription handler does: key → channel lookup, pydantic
-  validation, publish time and sequence from the validated header, append to the open chunk
-  (compressed and written by the writer's background thread), the Foxglove camera copy.
-* ``(v) validation alone`` and ``(w) McapWriter alone`` (no validation): where (b)'s time goes.
+  validation (the model's verdict, :mod:`protocol.verdict`), publish time and sequence from the
+  validated header, append to the open chunk (compressed and written by the writer's background
+  thread), the Foxglove camera copy.
+* ``(v) verdict validation alone`` and ``(w) McapWriter alone`` (no validation): where (b)'s
+  time goes; ``(m) model validation alone``: what building the models would cost instead of (v).
 
 The traffic imitates a run of three robots: per world tick three ``Sense``, three ``Drive``, one
 ``GroundTruth`` and one ``WorldState``, a ``Heartbeat`` of each of seven agents every ten ticks,
@@ -44,6 +46,7 @@ from protocol import topics as t
 from protocol.codec import encode, schema_bytes
 from protocol.log import CHUNK_SIZE, TrafficWriter
 from protocol.mcap_writer import McapWriter
+from protocol.verdict import verdict_validator
 
 RUN = "bench"
 ROBOTS = ("robot-1", "robot-2", "robot-3")
@@ -132,8 +135,17 @@ def recorder_ingest(payloads: Traffic, path: Path) -> None:
     writer.finish()
 
 
-def validation_alone(payloads: Traffic, path: Path) -> None:
-    """(v) pydantic validation of every payload, nothing written."""
+def verdict_alone(payloads: Traffic, path: Path) -> None:
+    """(v) the recorder's validation of every payload (:mod:`protocol.verdict`), nothing
+    written."""
+    validators = {model: verdict_validator(model) for model in {model for *_, model in payloads}}
+    for _key, payload, model in payloads:
+        validators[model].validate_json(payload)
+
+
+def model_validation_alone(payloads: Traffic, path: Path) -> None:
+    """(m) ``model_validate_json`` of every payload (builds the frozen models), nothing
+    written."""
     for _key, payload, model in payloads:
         model.__pydantic_validator__.validate_json(payload)
 
@@ -154,7 +166,8 @@ def writer_alone(payloads: Traffic, path: Path) -> None:
 CASES: dict[str, Callable[[Traffic, Path], None]] = {
     "(a) mcap Writer": raw_mcap,
     "(b) recorder ingest": recorder_ingest,
-    "(v) validation alone": validation_alone,
+    "(v) verdict alone": verdict_alone,
+    "(m) model validation": model_validation_alone,
     "(w) McapWriter alone": writer_alone,
 }
 

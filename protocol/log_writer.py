@@ -10,6 +10,7 @@ path: it is recorded as it came, counted, and its header salvaged if it has one.
 
 from __future__ import annotations
 
+import functools
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -31,10 +32,14 @@ from protocol.log_format import (
     SUMMARY_METADATA,
     payload_problem,
     salvage_stamp,
+    wall_time_ns,
 )
 from protocol.mcap_writer import McapWriter
 from protocol.messages import CameraFrame, Message
 from protocol.topics import topic_for_key
+from protocol.verdict import verdict_validator
+
+_verdict_validator = functools.cache(verdict_validator)  # one per model, shared by channels
 
 __all__ = ["MAX_CHANNELS", "ChannelCounts", "LogStatistics", "TrafficWriter"]
 
@@ -81,9 +86,13 @@ class _Channel:
         self.key = key
         self.id = channel_id
         self.model = model
-        self.validator: SchemaValidator | None = (
-            model.__pydantic_validator__ if model is not None else None)  # type: ignore[assignment]
         self.camera = model is CameraFrame
+        # A camera frame is also written as a Foxglove image, which needs the model; every
+        # other payload only needs its verdict and its header, as dicts (protocol.verdict).
+        self.validator: SchemaValidator | None = (
+            None if model is None else
+            model.__pydantic_validator__ if self.camera  # type: ignore[assignment]
+            else _verdict_validator(model))
         self.valid = self.invalid = 0
         self.last_error: str | None = None
 
@@ -123,17 +132,17 @@ class TrafficWriter:
         if validator is None:
             return self._write_schemaless(channel, payload, log_time)
         try:
-            msg: Message = validator.validate_json(payload)
+            msg = validator.validate_json(payload)
         except ValidationError:
             return self._write_invalid(channel, payload, log_time)
-        header = msg.header
-        wall = header.wall_time
+        channel.valid += 1
+        if channel.camera:
+            return self._write_camera(channel, msg, payload, log_time)
+        header = msg["header"]
+        wall = header["wall_time"]
         # log_format.wall_time_ns's rule, inlined: this line runs for every message.
         publish = int(wall * 1e9) if 0.0 < wall < _MAX_WALL_S else log_time
-        channel.valid += 1
-        self._add(channel.id, log_time, publish, header.seq, payload)
-        if channel.camera:
-            self._write_camera(channel, msg, payload, log_time, publish)
+        self._add(channel.id, log_time, publish, header["seq"], payload)
         return True
 
     # --- the slow paths --------------------------------------------------------------------
@@ -154,9 +163,10 @@ class TrafficWriter:
         self._mcap.add_message(channel.id, log_time, publish, sequence, payload)
         return True
 
-    def _write_camera(self, channel: _Channel, frame: Message, payload: bytes, log_time: int,
-                      publish: int) -> None:
-        assert isinstance(frame, CameraFrame)
+    def _write_camera(self, channel: _Channel, frame: CameraFrame, payload: bytes,
+                      log_time: int) -> bool:
+        publish = wall_time_ns(frame.header.wall_time, log_time)
+        self._add(channel.id, log_time, publish, frame.header.seq, payload)
         name, schema = image_schema(frame)
         image_channel = self._image_channels.get(name)
         if image_channel is None:
@@ -167,6 +177,7 @@ class TrafficWriter:
                 CAMERA_TOPIC, MESSAGE_ENCODING, schema_id, {DERIVED_FROM: channel.key})
         self._add(image_channel, log_time, publish, frame.header.seq,
                   image_message(frame, publish, payload))
+        return True
 
     def _open(self, key: str) -> _Channel | None:
         """Register the channel of a key seen for the first time (None when over the cap)."""

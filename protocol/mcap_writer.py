@@ -248,16 +248,17 @@ class McapWriter:
         The hot path: per message, only the record and its index pair; counts and the chunk's
         time span are derived from the index when the chunk closes.
         """
-        if self._finished:
-            raise McapWriterError("the MCAP file is already finished")
         chunk = self._chunk
         buf = chunk.data
         offset = len(buf)
         size = _MESSAGE_OVERHEAD + len(data)
-        if offset and offset + size > self._chunk_size:
-            self.close_chunk()
-            chunk = self._chunk
-            buf, offset = chunk.data, 0
+        if offset + size > self._chunk_size:  # finish() makes this always true
+            if self._finished:
+                raise McapWriterError("the MCAP file is already finished")
+            if offset:
+                self.close_chunk()
+                chunk = self._chunk
+                buf, offset = chunk.data, 0
         pairs = chunk.index.get(channel_id)
         if pairs is None:
             pairs = chunk.index[channel_id] = []
@@ -316,6 +317,7 @@ class McapWriter:
             self._stream.flush()
         finally:
             self._finished = True
+            self._chunk_size = -1  # add_message's full-chunk branch now sees every call
             self._stop_sink()
             if self._owns_stream:
                 self._stream.close()
