@@ -19,7 +19,6 @@ from __future__ import annotations
 import asyncio
 import logging
 import time
-from concurrent.futures import ThreadPoolExecutor
 from typing import Literal
 
 from agents.runtime import Agent, AgentOptions
@@ -71,8 +70,6 @@ class Simulator(Agent):
         self._goal: Goal | None = None
         self._last_goal_sent = -GOAL_REPEAT_S
         self._frames = 0
-        self._camera = ThreadPoolExecutor(max_workers=1, thread_name_prefix="camera")
-        self._camera_closed = False
         physics = self.scenario.physics
         self._camera_every = max(1, round(physics.control_rate / physics.camera_rate))
 
@@ -84,11 +81,6 @@ class Simulator(Agent):
         self.bus.watch_alive(self._on_alive)
         for note in self.resolved.notes:
             log.warning("%s", note)
-
-    async def teardown(self) -> None:
-        """Stop the camera worker (frames still being drawn are not published)."""
-        self._camera_closed = True
-        self._camera.shutdown(wait=False, cancel_futures=True)
 
     def heartbeat_info(self) -> dict[str, str | int | float | bool | None]:
         """Tick, sim time, and which robots are not being waited for."""
@@ -161,24 +153,14 @@ class Simulator(Agent):
             self._publish_goal()
 
     def _render(self, snap: Snapshot) -> None:
-        # Rendering and PNG encoding run on one worker thread (zlib and numpy release the GIL),
-        # overlapping the robots' replies; one worker keeps the frames in order, and the frame
-        # is published from the loop, where the bus lives. The snapshot is immutable, so the
-        # picture is that of this tick whenever it is drawn.
-        job = asyncio.get_running_loop().run_in_executor(
-            self._camera, camera_frame, snap, self.resolved, self._frames, self.camera_scale,
-            self.camera_encoding)
-        job.add_done_callback(lambda done: self._publish_frame(done, snap.sim_time))
+        # Drawn and encoded here, on the loop, while the robots compute their replies (the
+        # Senses are already out): the tick waits for them anyway. A worker thread was slower
+        # (measured 53-60 against 64-72 sim s per wall s on benchmarks/world.py): it held the
+        # GIL while drawing, so the Drive replies and the next tick's Senses waited for it.
+        frame = camera_frame(snap, self.resolved, self._frames, self.camera_scale,
+                             self.camera_encoding)
         self._frames += 1
-
-    def _publish_frame(self, job: asyncio.Future[m.CameraFrame], sim_time: float) -> None:
-        if job.cancelled() or self._camera_closed:
-            return
-        now, self.bus.sim_time = self.bus.sim_time, sim_time  # stamped with the frame's time
-        try:
-            self.bus.publish(t.CAMERA, job.result(), droppable=True)
-        finally:
-            self.bus.sim_time = now
+        self.bus.publish(t.CAMERA, frame, droppable=True)
 
     async def _await_replies(self, within: float) -> None:
         if not self._missing:

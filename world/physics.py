@@ -26,7 +26,6 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 import pymunk
@@ -59,6 +58,9 @@ TOUCH_TOLERANCE = 1.0  # units; beyond pymunk's collision slop (0.1), so resting
 ODOMETRY_SIGMA_XY = 0.5  # units; a few wheel-slip millimetres per reading
 ODOMETRY_SIGMA_THETA = 0.01  # rad; about half a degree
 _ODOMETRY_STREAM = 0x0D0  # salts the odometry seed so its noise is independent of resolve()'s
+#: Ticks of odometry noise drawn at once: one generator per block of ticks, because seeding a
+#: generator (~25 µs) costs far more than the draws of a tick.
+_NOISE_BLOCK = 256
 _WALLS = ("west", "east", "south", "north")
 
 
@@ -122,7 +124,7 @@ class _TickLog:
 
     plans: dict[str, _PushPlan] = field(default_factory=dict)
     bumped: set[str] = field(default_factory=set)
-    noise: np.ndarray[Any, np.dtype[np.float64]] | None = None  # drawn on the first sense()
+    snapshot: Snapshot | None = None  # ground truth now, until the goal changes
 
 
 class World:
@@ -139,6 +141,8 @@ class World:
         self._tick, self._goal = 0, resolved.goal.effective
         self._pending = [e for e in resolved.events if isinstance(e, GoalEvent)]
         self._log = _TickLog()
+        self._noise_block = -1
+        self._noise = np.empty((0, len(self._ids), 3))
         self._friction = s.box.friction * s.box.mass * GRAVITY
         self._footprint = mean_footprint_radius(s.box.size)
         self._spin_friction = self._friction * self._footprint
@@ -180,7 +184,7 @@ class World:
             self._plan(rid, commands.get(rid))
         self._substeps()
         self._tick += 1
-        return self.snapshot()
+        return self.snapshot()  # cached in the new tick's log: the publisher reads it again
 
     def _substeps(self) -> None:
         space, plans = self._scene.space, self._log.plans.values()
@@ -201,6 +205,7 @@ class World:
         s = self._scenario
         target = effective_goal(Goal(x, y, theta), s.world.size, s.box.size)
         self._goal = target.effective
+        self._log.snapshot = None
         return target
 
     def is_complete(self) -> bool:
@@ -209,13 +214,19 @@ class World:
         return self._complete(box.position, box.angle)
 
     def snapshot(self) -> Snapshot:
-        """Ground truth now (the same values :meth:`step` returned, if nothing moved since)."""
+        """Ground truth now (the same values :meth:`step` returned, if nothing moved since).
+
+        Bodies move only in :meth:`step`, so the snapshot is computed once per tick (and again
+        after :meth:`set_goal`)."""
+        if self._log.snapshot is not None:
+            return self._log.snapshot
         box = self._scene.box
         pos, vel, angle = box.position, box.velocity, box.angle
         state = BoxState(pos.x, pos.y, _wrap(angle), vel.x, vel.y, box.angular_velocity)
         robots = tuple([self._robot_state(i, rid) for i, rid in enumerate(self._ids)])
-        return Snapshot(self._tick, self.sim_time, state, robots, self._goal,
-                        self._complete(pos, angle))
+        self._log.snapshot = Snapshot(self._tick, self.sim_time, state, robots, self._goal,
+                                      self._complete(pos, angle))
+        return self._log.snapshot
 
     def sense(self, robot_id: str) -> SenseReading:
         """What ``robot_id``'s local sensors see now (pure: reading twice gives the same)."""
@@ -322,13 +333,15 @@ class World:
                           plan is not None and plan.applied)
 
     def _odometry(self, i: int) -> Pose:
-        # One generator per (seed, tick), drawn for all robots on the first sense() of a tick:
-        # the noise never depends on how often anyone called sense(), so reading cannot change
-        # a run, and one draw per tick keeps sense() cheap.
-        if self._log.noise is None:
-            rng = np.random.default_rng((self._scenario.seed, _ODOMETRY_STREAM, self._tick))
-            self._log.noise = rng.normal(size=(len(self._ids), 3))
-        nx, ny, nt = (float(v) for v in self._log.noise[i])
+        # The noise of a tick is a function of (seed, tick) alone: one generator per block of
+        # _NOISE_BLOCK ticks, drawn for all its ticks and robots at once. So it never depends
+        # on how often anyone called sense(), and reading cannot change a run.
+        block, row = divmod(self._tick, _NOISE_BLOCK)
+        if block != self._noise_block:
+            rng = np.random.default_rng((self._scenario.seed, _ODOMETRY_STREAM, block))
+            self._noise = rng.normal(size=(_NOISE_BLOCK, len(self._ids), 3))
+            self._noise_block = block
+        nx, ny, nt = self._noise[row, i].tolist()
         body = self._scene.robots[i]
         pos = body.position
         theta = _wrap(body.angle + ODOMETRY_SIGMA_THETA * nt)

@@ -234,6 +234,18 @@ def test_odometry_is_noisy_small_and_repeatable() -> None:
     assert world.sense("robot-1").pose != a.pose
 
 
+def test_odometry_noise_depends_on_the_tick_alone_not_on_who_read_it() -> None:
+    read_every_tick, read_at_the_end = make_world(robots=[(100, 100)]), make_world(
+        robots=[(100, 100)])
+    seen = set()
+    for _ in range(300):  # past the first block of pre-drawn noise
+        seen.add(read_every_tick.sense("robot-1").pose)
+        read_every_tick.step({})
+        read_at_the_end.step({})
+    assert read_every_tick.sense("robot-1") == read_at_the_end.sense("robot-1")
+    assert len(seen) == 300  # fresh noise every tick, also across blocks
+
+
 def test_bumped_when_driving_into_a_wall() -> None:
     world = make_world(robots=[(20, 100)])
     world.step({"robot-1": Drive(0.0, 0.0)})
@@ -250,6 +262,7 @@ def test_goal_reached_and_angle_mod_half_turn() -> None:
     assert world.is_complete()
     world.set_goal(200.0, 200.0, math.pi / 2)
     assert not world.is_complete()
+    assert not world.snapshot().complete  # a goal change is seen by the next snapshot
     target = world.set_goal(10.0, 380.0)
     assert (target.effective.x, target.effective.y) == (31.0, 369.0)
     assert world.snapshot().goal == target.effective
