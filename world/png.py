@@ -10,6 +10,7 @@ what this encoder and common writers use for such images, and refuses the rest b
 
 from __future__ import annotations
 
+import functools
 import struct
 import zlib
 
@@ -21,6 +22,13 @@ __all__ = ["decode_png", "encode_png"]
 _SIGNATURE = b"\x89PNG\r\n\x1a\n"
 #: zlib level 1: nearly the size of level 6 on these images at a fraction of the time.
 _LEVEL = 1
+#: A zlib header (deflate, 32 KiB window, "fastest"; the pair is a multiple of 31, as required)
+#: and the final, empty fixed-Huffman block that ends a deflate stream.
+_ZLIB_HEADER = b"\x78\x01"
+_FINAL_BLOCK = b"\x03\x00"
+_ADLER_MOD = 65521
+#: Empty rows between two bands of content below which both stay one band.
+_MIN_GAP = 4
 
 
 def _chunk(kind: bytes, data: bytes) -> bytes:
@@ -33,11 +41,68 @@ def encode_png(image: NDArray[np.uint8]) -> bytes:
     if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
         raise ValueError(f"expected an H x W x 3 uint8 image, got {image.dtype} {image.shape}")
     height, width = image.shape[:2]
-    rows = np.zeros((height, 1 + 3 * width), dtype=np.uint8)  # column 0: filter type 0
-    rows[:, 1:] = image.reshape(height, 3 * width)
     header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)  # 8-bit RGB, no interlace
     return (_SIGNATURE + _chunk(b"IHDR", header)
-            + _chunk(b"IDAT", zlib.compress(rows.tobytes(), _LEVEL)) + _chunk(b"IEND", b""))
+            + _chunk(b"IDAT", _zlib_rows(image.reshape(height, 3 * width)))
+            + _chunk(b"IEND", b""))
+
+
+def _zlib_rows(pixels: NDArray[np.uint8]) -> bytes:
+    """The zlib stream of the rows of ``pixels``, each prefixed by filter type 0 (none).
+
+    Why not one ``zlib.compress``: an arena frame is mostly empty floor, and deflating those
+    zero rows is most of the encoder's time. So only bands of rows that hold something are
+    deflated; each run of empty rows between them is a deflate segment computed once per
+    length and reused. Every segment comes from a fresh compressor and ends byte-aligned
+    (``Z_SYNC_FLUSH``), so none refers back into another and they concatenate into one valid
+    deflate stream. The Adler-32 of a run of n zero bytes has a closed form: A stays, B grows
+    by n·A.
+    """
+    height, row = pixels.shape[0], 1 + pixels.shape[1]
+    busy = np.flatnonzero(pixels.any(axis=1))
+    segments, adler, done = [_ZLIB_HEADER], 1, 0
+    for start, end in _bands(busy):
+        if start > done:
+            segments.append(_zero_segment((start - done) * row))
+            adler = _adler_of_zeros(adler, (start - done) * row)
+        rows = np.zeros((end - start, row), dtype=np.uint8)  # column 0: filter type 0
+        rows[:, 1:] = pixels[start:end]
+        data = rows.tobytes()
+        segments.append(_deflate_segment(data))
+        adler = zlib.adler32(data, adler)
+        done = end
+    if height > done:
+        segments.append(_zero_segment((height - done) * row))
+        adler = _adler_of_zeros(adler, (height - done) * row)
+    segments.append(_FINAL_BLOCK)
+    segments.append(struct.pack(">I", adler))
+    return b"".join(segments)
+
+
+def _bands(busy: NDArray[np.intp]) -> list[tuple[int, int]]:
+    """``[start, end)`` row ranges covering ``busy`` rows; gaps shorter than
+    :data:`_MIN_GAP` rows stay inside a band (a segment costs more than deflating them)."""
+    if busy.size == 0:
+        return []
+    breaks = np.flatnonzero(np.diff(busy) > _MIN_GAP)
+    starts = [int(busy[0]), *(int(busy[b + 1]) for b in breaks)]
+    ends = [*(int(busy[b]) + 1 for b in breaks), int(busy[-1]) + 1]
+    return list(zip(starts, ends, strict=True))
+
+
+def _deflate_segment(data: bytes) -> bytes:
+    compressor = zlib.compressobj(_LEVEL, zlib.DEFLATED, -zlib.MAX_WBITS)  # raw deflate
+    return compressor.compress(data) + compressor.flush(zlib.Z_SYNC_FLUSH)
+
+
+@functools.lru_cache(maxsize=1024)
+def _zero_segment(length: int) -> bytes:
+    return _deflate_segment(bytes(length))
+
+
+def _adler_of_zeros(adler: int, length: int) -> int:
+    a, b = adler & 0xFFFF, adler >> 16
+    return (((b + length * a) % _ADLER_MOD) << 16) | a
 
 
 def decode_png(data: bytes) -> NDArray[np.uint8]:

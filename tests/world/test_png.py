@@ -48,3 +48,26 @@ def test_bad_input_is_named(data: bytes, problem: str) -> None:
 def test_wrong_image_type_is_refused() -> None:
     with pytest.raises(ValueError, match="H x W x 3"):
         encode_png(np.zeros((4, 4), np.uint8))
+
+
+@pytest.mark.parametrize("busy_rows", [
+    [], [0], [9], [0, 9], [3, 4, 5], [1, 3], [1, 8], list(range(10)), [2, 7, 8, 9],
+])
+def test_bands_of_content_between_empty_rows_round_trip(busy_rows: list[int]) -> None:
+    # Empty rows are deflated once per run length and spliced in; the stream must still be one
+    # valid zlib stream (zlib.decompress checks its Adler-32) wherever the content lies.
+    image = np.zeros((10, 6, 3), np.uint8)
+    rng = np.random.default_rng(len(busy_rows))
+    for row in busy_rows:
+        image[row] = rng.integers(1, 256, (6, 3), dtype=np.uint8)
+    data = encode_png(image)
+    assert np.array_equal(decode_png(data), image)
+    idat = data[data.index(b"IDAT") + 4:data.index(b"IEND") - 8]
+    assert zlib.decompress(idat) == np.hstack(
+        [np.zeros((10, 1), np.uint8), image.reshape(10, 18)]).tobytes()
+
+
+def test_same_image_same_bytes() -> None:
+    image = render(CameraScene(box_pose=(100.0, 300.0, 1.0), robots=(("robot-1", 50, 50, 8),)),
+                   0.5)
+    assert encode_png(image) == encode_png(image.copy())
