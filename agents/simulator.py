@@ -65,7 +65,8 @@ class Simulator(Agent):
         self._everyone_here = asyncio.Event()
         self._commands: dict[str, m.Drive | m.Push] = {}
         self._missing: set[str] = set()
-        self._replies_in = asyncio.Event()
+        # Resolved (with "timed out?") when the tick's last awaited reply is in, or on timeout.
+        self._replies_in: asyncio.Future[bool] | None = None
         self._missed: dict[str, int] = {}
         self._goal: Goal | None = None
         self._last_goal_sent = -GOAL_REPEAT_S
@@ -95,7 +96,7 @@ class Simulator(Agent):
         if agent in self._missing and not alive:
             self._missing.discard(agent)
             if not self._missing:
-                self._replies_in.set()
+                self._resolve_replies(timed_out=False)
 
     def _on_command(self, msg: m.Drive | m.Push) -> None:
         if msg.tick != self.world.tick or msg.robot not in self.world.robot_ids:
@@ -104,7 +105,7 @@ class Simulator(Agent):
         self._missed[msg.robot] = 0
         self._missing.discard(msg.robot)
         if not self._missing:
-            self._replies_in.set()
+            self._resolve_replies(timed_out=False)
 
     def _on_goal(self, msg: m.Goal) -> None:
         if msg.header.sender == self.id:
@@ -141,7 +142,7 @@ class Simulator(Agent):
         waiting = {r for r in self.world.robot_ids
                    if r in self._alive and self._missed.get(r, 0) < UNRESPONSIVE_AFTER}
         self._missing = set(waiting)
-        self._replies_in.clear()
+        self._replies_in = asyncio.get_running_loop().create_future()
         for rid in self.world.robot_ids:
             self.bus.publish(t.SENSE, sense_message(self.world.sense(rid)), id=rid)
         snap = self.world.snapshot()
@@ -168,13 +169,24 @@ class Simulator(Agent):
             # world at --speed max would never hear SIGTERM, nor send heartbeats.
             await asyncio.sleep(0)
             return
+        replies = self._replies_in
+        assert replies is not None  # created by _publish_tick, just before
+        # A future and a timer rather than asyncio.wait_for: no task per tick, and at --speed
+        # max this wait runs hundreds of times a wall second.
+        timer = asyncio.get_running_loop().call_later(within, self._resolve_replies, True)
         try:
-            await asyncio.wait_for(self._replies_in.wait(), within)
-        except TimeoutError:
+            timed_out = await replies
+        finally:
+            timer.cancel()
+        if timed_out:
             for rid in self._missing:
                 self._missed[rid] = self._missed.get(rid, 0) + 1
                 if self._missed[rid] == UNRESPONSIVE_AFTER:
                     log.warning("%s is not answering; no longer waiting for it", rid)
+
+    def _resolve_replies(self, timed_out: bool) -> None:
+        if self._replies_in is not None and not self._replies_in.done():
+            self._replies_in.set_result(timed_out)
 
     def _publish_truth(self) -> None:
         self.bus.publish(t.GROUND_TRUTH, ground_truth(self.world.snapshot()))
