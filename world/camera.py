@@ -155,16 +155,18 @@ class _Frame:
         # No margin needed for the anti-aliased fringe: coverage is zero half a pixel outside
         # the body, and flooring/ceiling the body's extent already keeps every pixel whose
         # centre is closer than that.
-        u0, v0 = world_to_pixel(center[0] - half_extent, center[1] + half_extent, self.scale,
-                                self.arena_height)
-        u1, v1 = world_to_pixel(center[0] + half_extent, center[1] - half_extent, self.scale,
-                                self.arena_height)
+        # world_to_pixel / pixel_to_world, written out on scalars and one arange per axis:
+        # a frame paints a handful of small windows, so numpy's per-call cost is what counts.
+        scale, height = self.scale, self.arena_height
+        u0, u1 = (center[0] - half_extent) * scale, (center[0] + half_extent) * scale
+        v0 = (height - (center[1] + half_extent)) * scale
+        v1 = (height - (center[1] - half_extent)) * scale
         c0, c1 = max(0, math.floor(u0)), min(self.cols, math.ceil(u1))
         r0, r1 = max(0, math.floor(v0)), min(self.rows, math.ceil(v1))
         if c0 >= c1 or r0 >= r1:
             return None
-        xs, _ = pixel_to_world(np.arange(c0, c1) + 0.5, 0.0, self.scale, self.arena_height)
-        _, ys = pixel_to_world(0.0, np.arange(r0, r1) + 0.5, self.scale, self.arena_height)
+        xs = (np.arange(c0, c1) + 0.5) / scale
+        ys = height - (np.arange(r0, r1) + 0.5) / scale
         return (slice(r0, r1), slice(c0, c1)), ys[:, None], xs[None, :]
 
 

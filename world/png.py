@@ -27,6 +27,7 @@ _LEVEL = 1
 _ZLIB_HEADER = b"\x78\x01"
 _FINAL_BLOCK = b"\x03\x00"
 _ADLER_MOD = 65521
+_MEM_LEVEL = 4
 #: Empty rows between two bands of content below which both stay one band.
 _MIN_GAP = 4
 
@@ -91,7 +92,9 @@ def _bands(busy: NDArray[np.intp]) -> list[tuple[int, int]]:
 
 
 def _deflate_segment(data: bytes) -> bytes:
-    compressor = zlib.compressobj(_LEVEL, zlib.DEFLATED, -zlib.MAX_WBITS)  # raw deflate
+    # Raw deflate; memory level 4 (of 9) halves the time of the default 8 on these small
+    # bands (a smaller hash table to set up per compressor) for about the same size.
+    compressor = zlib.compressobj(_LEVEL, zlib.DEFLATED, -zlib.MAX_WBITS, _MEM_LEVEL)
     return compressor.compress(data) + compressor.flush(zlib.Z_SYNC_FLUSH)
 
 
