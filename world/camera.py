@@ -165,8 +165,8 @@ class _Frame:
         r0, r1 = max(0, math.floor(v0)), min(self.rows, math.ceil(v1))
         if c0 >= c1 or r0 >= r1:
             return None
-        xs = (np.arange(c0, c1) + 0.5) / scale
-        ys = height - (np.arange(r0, r1) + 0.5) / scale
+        xs: FloatArray = (np.arange(c0, c1, dtype=np.float64) + 0.5) / scale
+        ys: FloatArray = height - (np.arange(r0, r1, dtype=np.float64) + 0.5) / scale
         return (slice(r0, r1), slice(c0, c1)), ys[:, None], xs[None, :]
 
 
