@@ -92,15 +92,14 @@ def _standard_base64(frame: CameraFrame, payload: bytes | None) -> bytes:
 def image_message(frame: CameraFrame, stamp_ns: int, payload: bytes | None = None) -> bytes:
     """The JSON of ``frame`` in :func:`image_schema`'s schema, stamped ``stamp_ns`` (ns since
     the epoch). ``payload``, the JSON ``frame`` was validated from, saves encoding it again."""
-    fields: dict[str, object] = {
-        "timestamp": {"sec": stamp_ns // 1_000_000_000, "nsec": stamp_ns % 1_000_000_000},
-        "frame_id": CAMERA_FRAME_ID,
-    }
+    # Formatted, not json.dumps'd: a recorder writes one for every frame, and every field is
+    # an integer or a constant (the encoding is one of CameraFrame's literals).
+    sec, nsec = divmod(stamp_ns, 1_000_000_000)
+    head = f'{{"timestamp": {{"sec": {sec}, "nsec": {nsec}}}, "frame_id": "{CAMERA_FRAME_ID}", '
     if frame.encoding == "png":
-        fields["format"] = "png"
-    else:
-        fields.update(width=frame.width, height=frame.height, encoding=frame.encoding,
-                      step=3 * frame.width)  # rgb8: three bytes a pixel, rows unpadded
-    head = json.dumps(fields).encode()
+        fields = '"format": "png"'
+    else:  # rgb8: three bytes a pixel, rows unpadded
+        fields = (f'"width": {frame.width}, "height": {frame.height}, '
+                  f'"encoding": "{frame.encoding}", "step": {3 * frame.width}')
     # Splice the base64 in as bytes: a raw frame is ~0.5 MB and needs no JSON escaping.
-    return head[:-1] + b', "data": "' + _standard_base64(frame, payload) + b'"}'
+    return (head + fields + ', "data": "').encode() + _standard_base64(frame, payload) + b'"}'
