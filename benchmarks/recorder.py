@@ -1,7 +1,7 @@
 """The recorder's write path against a raw ``mcap`` Writer, on the same payloads, side by side.
 
-    .venv/bin/python benchmarks/recorder.py [--messages 200000] [--reps 7] [--camera-every 0]
-                                            [--camera-encoding png|rgb8] [--json]
+    python -m benchmarks.recorder [--messages 200000] [--reps 7] [--camera-every K ...]
+                                  [--camera-encoding png|rgb8] [--json]
 
 Cases, each writing a real file in a temporary directory and finishing it (summary included):
 
@@ -18,12 +18,13 @@ Cases, each writing a real file in a temporary directory and finishing it (summa
 
 The traffic imitates a run of three robots: per world tick three ``Sense``, three ``Drive``, one
 ``GroundTruth`` and one ``WorldState``, a ``Heartbeat`` of each of seven agents every ten ticks,
-and with ``--camera-every K`` a 200x200 ``CameraFrame`` every K ticks (``--camera-encoding``:
-png, the world's default, or raw rgb8). Payloads are encoded before the clock starts. Cases
-alternate within every repetition. The machine is shared and its load drifts, so the table shows
-the best run of each case (the least disturbed, as ``timeit`` does), the median, and the
-CPU-time rate (all threads of the process: (b) compresses on a second thread, (a) on the
-caller's), with the ratios (b)/(a) of each.
+and a 200x200 ``CameraFrame`` every ``--camera-every`` K ticks: by default the table is made
+twice, without frames (control traffic) and with one every tick (as in a run: the camera runs at
+the control rate); ``--camera-encoding``: png, the world's default, or raw rgb8. Payloads are
+encoded before the clock starts. Cases alternate within every repetition. The machine is shared
+and its load drifts, so the table shows the best run of each case (the least disturbed, as
+``timeit`` does), the median, and the CPU-time rate (all threads of the process: (b) compresses
+on a second thread, (a) on the caller's), with the ratios (b)/(a) of each.
 """
 
 from __future__ import annotations
@@ -233,19 +234,22 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
     p.add_argument("--messages", type=int, default=200_000)
     p.add_argument("--reps", type=int, default=7)
-    p.add_argument("--camera-every", type=int, default=0, help="a CameraFrame every K ticks")
+    p.add_argument("--camera-every", type=int, action="append",
+                   help="a CameraFrame every K ticks (0: none; 1: as in a run, where the camera "
+                        "runs at the control rate); repeatable; default: both 0 and 1")
     p.add_argument("--camera-encoding", choices=["png", "rgb8"], default="png",
                    help="the world's camera encoding (png by default, as the world's)")
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
-    payloads = traffic(args.messages, args.camera_every, args.camera_encoding)
-    result: dict[str, object] = {
-        "messages": len(payloads), "reps": args.reps, "camera_every": args.camera_every,
-        "camera_encoding": args.camera_encoding,
-        "megabytes": round(sum(len(payload) for _, payload, _ in payloads) / 1e6, 1),
-        **summarise(measure(payloads, args.reps), len(payloads)),
-    }
-    print(json.dumps(result) if args.json else render(result))
+    for camera_every in args.camera_every or [0, 1]:
+        payloads = traffic(args.messages, camera_every, args.camera_encoding)
+        result: dict[str, object] = {
+            "messages": len(payloads), "reps": args.reps, "camera_every": camera_every,
+            "camera_encoding": args.camera_encoding,
+            "megabytes": round(sum(len(payload) for _, payload, _ in payloads) / 1e6, 1),
+            **summarise(measure(payloads, args.reps), len(payloads)),
+        }
+        print(json.dumps(result) if args.json else render(result))
     return 0
 
 
