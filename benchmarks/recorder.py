@@ -125,7 +125,7 @@ def raw_mcap(payloads: Traffic, path: Path) -> None:
                 channel = channels[key] = writer.register_channel(key, "json", schemas[name])
             now = time.time_ns()
             writer.add_message(channel, now, payload, now, 0)
-        writer.finish()
+        writer.finish()  # type: ignore[no-untyped-call]
 
 
 def recorder_ingest(payloads: Traffic, path: Path) -> None:
