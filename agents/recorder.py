@@ -1,11 +1,11 @@
 """The recorder agent: every message of the run, into one MCAP file.
 
 It subscribes raw to ``boxpush/<run>/**`` (no decoding on the bus: it must keep what is invalid
-too) and hands each sample to :class:`~protocol.log.TrafficWriter` with the time it reached the
-loop as log time. ``run`` is the flush clock: every :data:`FLUSH_PERIOD_S` it closes the open
-chunk, so the file on disk is never more than that behind and a SIGKILL loses at most that much.
-``teardown`` (SIGTERM, SIGINT, failure) first stops the subscription, then finishes the file:
-the ``boxpush.summary`` metadata, the index, the footer.
+too) and hands each burst of samples to :class:`~protocol.log.TrafficWriter`, which stamps each
+with the time it is written as its log time. ``run`` is the flush clock: every
+:data:`FLUSH_PERIOD_S` it closes the open chunk, so the file on disk is never more than that behind
+and a SIGKILL loses at most that much. ``teardown`` (SIGTERM, SIGINT, failure) first stops the
+subscription, then finishes the file: the ``boxpush.summary`` metadata, the index, the footer.
 
 Options: ``--out`` (default ``runs/<run>.mcap``), ``--scenario`` and ``--seed`` (recorded in the
 ``boxpush`` metadata), ``--param inbox=N`` (samples the subscription buffers before it drops the
@@ -63,10 +63,11 @@ class Recorder(Agent):
         metadata = await asyncio.to_thread(run_metadata, self.options)  # runs git: off the loop
         self._writer = TrafficWriter(self.out, self.options.run, metadata=metadata,
                                      library=f"boxpush-recorder/{metadata['version']}")
-        self._subscription = self.bus.subscribe_raw("**", self._ingest, capacity=self._inbox)
+        self._subscription = self.bus.subscribe_raw_batches("**", self._ingest,
+                                                            capacity=self._inbox)
 
-    def _ingest(self, key: str, payload: bytes) -> None:
-        self.writer.write(key, payload, time.time_ns())
+    def _ingest(self, samples: list[tuple[str, bytes]]) -> None:
+        self.writer.write_many(samples)  # log time: the wall clock as each sample is written
 
     async def run(self) -> None:
         """Close the open chunk every :data:`FLUSH_PERIOD_S` until asked to stop."""

@@ -3,12 +3,13 @@
     python -m benchmarks.recorder [--messages 200000] [--reps 7] [--camera-every K ...]
                                   [--camera-encoding png|rgb8] [--json]
 
-Cases, each writing a real file in a temporary directory and finishing it (summary included):
+Cases, each writing a real file in a temporary directory and finishing it (summary included).
+All take the payloads in bursts of :data:`BURST`, as the bus delivers them to the recorder, and
+stamp each message with ``time.time_ns()`` as its log time:
 
 * ``(a) mcap Writer``: ``mcap.writer.Writer`` with the recorder's chunking (256 KiB) and
-  compression (zstd), one channel per key looked up in a dict, log time = ``time.time_ns()``;
-  no validation. The baseline.
-* ``(b) recorder ingest``: :meth:`protocol.log.TrafficWriter.write` with ``time.time_ns()``,
+  compression (zstd), one channel per key looked up in a dict; no validation. The baseline.
+* ``(b) recorder ingest``: :meth:`protocol.log.TrafficWriter.write_many` of every burst,
   exactly what the recorder's subscription handler does: key → channel lookup, pydantic
   validation (the model's verdict, :mod:`protocol.verdict`), publish time and sequence from the
   validated header, append to the open chunk (compressed and written by the writer's background
@@ -37,7 +38,7 @@ import sys
 import tempfile
 import time
 import zlib
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from mcap.writer import CompressionType, Writer
@@ -108,6 +109,16 @@ def traffic(n: int, camera_every: int, encoding: str = "png") -> Traffic:
     return out[:n]
 
 
+#: Samples per burst: what reaches the recorder's loop together, in one call.
+BURST = 256
+
+
+def bursts(payloads: Traffic) -> Iterator[Traffic]:
+    """``payloads`` in bursts of :data:`BURST`, as the bus delivers them to the recorder."""
+    for start in range(0, len(payloads), BURST):
+        yield payloads[start:start + BURST]
+
+
 def raw_mcap(payloads: Traffic, path: Path) -> None:
     """(a) the baseline: the mcap library's Writer, same chunking and compression."""
     with path.open("wb") as f:
@@ -115,24 +126,26 @@ def raw_mcap(payloads: Traffic, path: Path) -> None:
         writer.start()
         channels: dict[str, int] = {}
         schemas: dict[str, int] = {}
-        for key, payload, model in payloads:
-            channel = channels.get(key)
-            if channel is None:
-                name = model.__name__
-                if name not in schemas:
-                    schemas[name] = writer.register_schema(name, "jsonschema",
-                                                           schema_bytes(model))
-                channel = channels[key] = writer.register_channel(key, "json", schemas[name])
-            now = time.time_ns()
-            writer.add_message(channel, now, payload, now, 0)
+        for burst in bursts(payloads):
+            for key, payload, model in burst:
+                channel = channels.get(key)
+                if channel is None:
+                    name = model.__name__
+                    if name not in schemas:
+                        schemas[name] = writer.register_schema(name, "jsonschema",
+                                                               schema_bytes(model))
+                    channel = channels[key] = writer.register_channel(key, "json",
+                                                                      schemas[name])
+                now = time.time_ns()
+                writer.add_message(channel, now, payload, now, 0)
         writer.finish()  # type: ignore[no-untyped-call]
 
 
 def recorder_ingest(payloads: Traffic, path: Path) -> None:
-    """(b) what the recorder runs for every sample it receives."""
+    """(b) what the recorder runs for every burst it receives."""
     writer = TrafficWriter(path, RUN)
-    for key, payload, _model in payloads:
-        writer.write(key, payload, time.time_ns())
+    for burst in bursts(payloads):
+        writer.write_many([(key, payload) for key, payload, _model in burst])
     writer.finish()
 
 
@@ -155,12 +168,13 @@ def writer_alone(payloads: Traffic, path: Path) -> None:
     """(w) the recorder's McapWriter without validation."""
     writer = McapWriter(path)
     channels: dict[str, int] = {}
-    for key, payload, _model in payloads:
-        channel = channels.get(key)
-        if channel is None:
-            channel = channels[key] = writer.register_channel(key, "json", 0)
-        now = time.time_ns()
-        writer.add_message(channel, now, now, 0, payload)
+    for burst in bursts(payloads):
+        for key, payload, _model in burst:
+            channel = channels.get(key)
+            if channel is None:
+                channel = channels[key] = writer.register_channel(key, "json", 0)
+            now = time.time_ns()
+            writer.add_message(channel, now, now, 0, payload)
     writer.finish()
 
 

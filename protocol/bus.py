@@ -31,12 +31,13 @@ from typing import Any, TypeVar
 from pydantic import ValidationError
 
 from protocol.codec import DecodeError, encode
-from protocol.delivery import Counters, Delivery, ItemHandler
+from protocol.delivery import BatchDelivery, Counters, Delivery, ItemHandler
 from protocol.messages import Header, Message
 from protocol.topics import ALIVE, Topic, alive_key, run_prefix
 from protocol.transport import Handle, Transport
 
-__all__ = ["Bus", "BusStatistics", "RawHandler", "Subscription", "TopicStatistics"]
+__all__ = ["Bus", "BusStatistics", "RawBatchHandler", "RawHandler", "Subscription",
+           "TopicStatistics"]
 
 log = logging.getLogger(__name__)
 
@@ -45,6 +46,8 @@ V = TypeVar("V")
 Handler = Callable[[M], Awaitable[None] | None]
 #: A raw handler receives the concrete key and the payload bytes.
 RawHandler = Callable[[str, bytes], Awaitable[None] | None]
+#: Handles one burst of ``(key, payload)`` samples, in arrival order (a plain function).
+RawBatchHandler = Callable[[list[tuple[str, bytes]]], None]
 
 #: Samples a subscription's inbox holds before it drops the oldest. When the event loop gives
 #: up the GIL (every turn, in ``select``) zenoh's thread can keep it for a whole switch interval
@@ -84,7 +87,7 @@ class BusStatistics:
 class Subscription:
     """A live subscription; :meth:`close` stops delivery."""
 
-    def __init__(self, keyexpr: str, handle: Handle, delivery: Delivery[Any],
+    def __init__(self, keyexpr: str, handle: Handle, delivery: Delivery[Any] | BatchDelivery[Any],
                  on_close: Callable[[Subscription], None] | None = None) -> None:
         self.keyexpr = keyexpr
         self._handle = handle
@@ -201,6 +204,21 @@ class Bus:
         if not keyexpr.startswith(self.prefix):
             keyexpr = f"{self.prefix}/{keyexpr}"
         return self._start(keyexpr, handler, capacity, self._transport.subscribe, handler)
+
+    def subscribe_raw_batches(self, keyexpr: str, handler: RawBatchHandler, *,
+                              capacity: int = DEFAULT_CAPACITY) -> Subscription:
+        """As :meth:`subscribe_raw`, but ``handler`` gets every burst that reached the loop as
+        one list of ``(key, payload)``, in arrival order: one call per burst, not per sample."""
+        if not keyexpr.startswith(self.prefix):
+            keyexpr = f"{self.prefix}/{keyexpr}"
+        name = f"bus:{keyexpr}"
+        delivery: BatchDelivery[bytes] = BatchDelivery(
+            self._loop, capacity, self._counter(keyexpr), handler,
+            on_failure=lambda exc: self._failed(name, exc))
+        sub = Subscription(keyexpr, self._transport.subscribe(keyexpr, delivery.inbox.put),
+                           delivery, self._forget)
+        self._subscriptions.append(sub)
+        return sub
 
     # --- liveliness ------------------------------------------------------------------------
 

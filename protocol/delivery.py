@@ -23,11 +23,13 @@ from collections import deque
 from collections.abc import Awaitable, Callable
 from typing import Generic, TypeVar
 
-__all__ = ["Counters", "Delivery", "Inbox", "ItemHandler"]
+__all__ = ["BatchDelivery", "BatchHandler", "Counters", "Delivery", "Inbox", "ItemHandler"]
 
 V = TypeVar("V")
 #: Handles one ``(key, value)``; may return an awaitable that must finish before the next.
 ItemHandler = Callable[[str, V], Awaitable[None] | None]
+#: Handles one burst of ``(key, value)`` pairs, in arrival order; a plain function.
+BatchHandler = Callable[[list[tuple[str, V]]], None]
 
 
 class Counters:
@@ -152,3 +154,37 @@ class Delivery(Generic[V]):
             await self._more.wait()
             self._more.clear()
             batch = self.inbox.take()
+
+
+class BatchDelivery(Generic[V]):
+    """Feeds one inbox's items to a plain function ``handle``, each burst as one list.
+
+    For a subscriber that does the same small thing to every sample (the recorder): one call
+    per wake-up instead of one per sample, and the time of the wake-up is the time every
+    sample of the burst reached the loop. ``on_failure`` gets what ``handle`` raised; nothing is
+    delivered after that.
+    """
+
+    def __init__(self, loop: asyncio.AbstractEventLoop, capacity: int, counters: Counters,
+                 handle: BatchHandler[V], *,
+                 on_failure: Callable[[BaseException], None]) -> None:
+        self.inbox: Inbox[V] = Inbox(loop, capacity, counters, self._wake)
+        self._handle = handle
+        self._on_failure = on_failure
+        self._stopped = False
+
+    def stop(self) -> None:
+        """Deliver nothing more (idempotent)."""
+        self._stopped = True
+
+    def _wake(self) -> None:
+        if self._stopped:
+            return
+        batch = self.inbox.take()
+        if not batch:
+            return
+        try:
+            self._handle(batch)
+        except Exception as exc:
+            self._stopped = True
+            self._on_failure(exc)

@@ -1,18 +1,20 @@
 """Recording a run's traffic into one MCAP file, following :mod:`protocol.log_format`.
 
-:meth:`TrafficWriter.write` is the recorder's hot path: a dict lookup from key to channel (the
-first payload of a key pays for ``topic_for_key`` and the channel registration), one pydantic
-validation, one append to the open chunk. Validation is what makes a log trustworthy (every
-payload is counted valid or invalid, per channel) and it also yields the header, so the publish
-time and sequence number cost nothing extra. A payload that fails validation takes the slow
-path: it is recorded as it came, counted, and its header salvaged if it has one.
+:meth:`TrafficWriter.write_many` is the recorder's hot path: per sample a dict lookup from key to
+channel (the first payload of a key pays for ``topic_for_key`` and the channel registration), one
+pydantic validation (the model's verdict, :mod:`protocol.verdict`), one append to the open chunk.
+Validation is what makes a log trustworthy (every payload is counted valid or invalid, per channel)
+and it also yields the header, so the publish time and sequence number cost nothing extra. A
+payload that fails validation takes the slow path: it is recorded as it came, counted, and its
+header salvaged if it has one.
 """
 
 from __future__ import annotations
 
 import functools
 import json
-from collections.abc import Mapping
+import time
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO
@@ -124,26 +126,44 @@ class TrafficWriter:
 
     def write(self, key: str, payload: bytes, log_time: int) -> bool:
         """Record ``payload`` received on ``key`` at ``log_time`` (ns); True when it is valid."""
-        channel = self._channels.get(key) or self._open(key)
-        if channel is None:
-            self._overflow += 1
-            return False
-        validator = channel.validator
-        if validator is None:
-            return self._write_schemaless(channel, payload, log_time)
-        try:
-            msg = validator.validate_json(payload)
-        except ValidationError:
-            return self._write_invalid(channel, payload, log_time)
-        channel.valid += 1
-        if channel.camera:
-            return self._write_camera(channel, msg, payload, log_time)
-        header = msg["header"]
-        wall = header["wall_time"]
-        # log_format.wall_time_ns's rule, inlined: this line runs for every message.
-        publish = int(wall * 1e9) if 0.0 < wall < _MAX_WALL_S else log_time
-        self._add(channel.id, log_time, publish, header["seq"], payload)
-        return True
+        return self.write_many(((key, payload),), lambda: log_time) == 1
+
+    def write_many(self, samples: Iterable[tuple[str, bytes]],
+                   clock: Callable[[], int] = time.time_ns) -> int:
+        """Record ``(key, payload)`` samples in order, each with ``clock()`` (ns) as it is
+        written for its log time; returns how many were valid.
+
+        The recorder's hot path (one call per burst the bus delivers): per sample a dict lookup
+        from key to channel, one validation, one append to the open chunk. The clock is read
+        per sample, not once per burst, so log times keep the order of arrival.
+        """
+        channels, add, valid = self._channels, self._add, 0
+        for key, payload in samples:
+            log_time = clock()
+            channel = channels.get(key) or self._open(key)
+            if channel is None:
+                self._overflow += 1
+                continue
+            validator = channel.validator
+            if validator is None:
+                valid += self._write_schemaless(channel, payload, log_time)
+                continue
+            try:
+                msg = validator.validate_json(payload)
+            except ValidationError:
+                self._write_invalid(channel, payload, log_time)
+                continue
+            channel.valid += 1
+            valid += 1
+            if channel.camera:
+                self._write_camera(channel, msg, payload, log_time)
+                continue
+            header = msg["header"]
+            wall = header["wall_time"]
+            # log_format.wall_time_ns's rule, inlined: this line runs for every message.
+            publish = int(wall * 1e9) if 0.0 < wall < _MAX_WALL_S else log_time
+            add(channel.id, log_time, publish, header["seq"], payload)
+        return valid
 
     # --- the slow paths --------------------------------------------------------------------
 
@@ -164,7 +184,7 @@ class TrafficWriter:
         return True
 
     def _write_camera(self, channel: _Channel, frame: CameraFrame, payload: bytes,
-                      log_time: int) -> bool:
+                      log_time: int) -> None:
         publish = wall_time_ns(frame.header.wall_time, log_time)
         self._add(channel.id, log_time, publish, frame.header.seq, payload)
         name, schema = image_schema(frame)
@@ -177,7 +197,6 @@ class TrafficWriter:
                 CAMERA_TOPIC, MESSAGE_ENCODING, schema_id, {DERIVED_FROM: channel.key})
         self._add(image_channel, log_time, publish, frame.header.seq,
                   image_message(frame, publish, payload))
-        return True
 
     def _open(self, key: str) -> _Channel | None:
         """Register the channel of a key seen for the first time (None when over the cap)."""

@@ -46,9 +46,9 @@ class Probe(Recorder):
         self.flushes = 0
         self._changed = asyncio.Event()
 
-    def _ingest(self, key: str, payload: bytes) -> None:
-        super()._ingest(key, payload)
-        self.ingested += 1
+    def _ingest(self, samples: list[tuple[str, bytes]]) -> None:
+        super()._ingest(samples)
+        self.ingested += len(samples)
         self._changed.set()
 
     def count_flushes(self) -> None:

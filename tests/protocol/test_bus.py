@@ -361,6 +361,62 @@ def test_subscribe_raw_sees_keys_and_bytes() -> None:
     run(body())
 
 
+def test_raw_batches_come_a_burst_per_call_in_order_with_drops_counted() -> None:
+    async def body() -> None:
+        net, alice, bob = pair()
+        failures: list[BaseException] = []
+        carol = Bus(net.transport(), RUN, "carol", on_error=failures.append)
+        bursts: list[list[tuple[str, bytes]]] = []
+        got = Collector()
+
+        def on_burst(samples: list[tuple[str, bytes]]) -> None:
+            bursts.append(samples)
+            for sample in samples:
+                got(sample)
+
+        carol.subscribe_raw_batches("team/**", on_burst, capacity=30)
+        sent = [alice.publish(READY, ready(i)) for i in range(40)]  # one burst, overflowing
+        await got.until(30)
+        second = alice.publish(READY, ready(40))
+        await got.until(31)
+        assert bursts[0] == [(READY.key(RUN), encode(m)) for m in sent[10:]]  # the oldest dropped
+        assert bursts[1:] == [[(READY.key(RUN), encode(second))]]
+        stats = carol.statistics().topics[f"boxpush/{RUN}/team/**"]
+        assert (stats.received, stats.dropped) == (41, 10)
+        assert failures == []
+        del bob
+
+    run(body())
+
+
+def test_a_failing_batch_handler_is_reported_and_hears_no_more() -> None:
+    async def body() -> None:
+        net = MemoryNetwork()
+        failed = asyncio.Event()
+        failures: list[BaseException] = []
+
+        def on_error(exc: BaseException) -> None:
+            failures.append(exc)
+            failed.set()
+
+        alice = Bus(net.transport(), RUN, "alice")
+        bob = Bus(net.transport(), RUN, "bob", on_error=on_error)
+        calls: list[int] = []
+
+        def broken(samples: list[tuple[str, bytes]]) -> None:
+            calls.append(len(samples))
+            raise RuntimeError("disk full")
+
+        bob.subscribe_raw_batches("**", broken)
+        alice.publish(READY, ready(1))
+        await failed.wait()
+        alice.publish(READY, ready(2))
+        await settle(alice)
+        assert calls == [1] and [str(e) for e in failures] == ["disk full"]
+
+    run(body())
+
+
 def test_other_runs_are_not_heard() -> None:
     async def body() -> None:
         net, _, bob = pair()
