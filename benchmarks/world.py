@@ -1,9 +1,9 @@
 """How fast the world runs at ``--speed max`` with three scripted robot processes.
 
-Starts a real router, the ``world`` agent and three ``agents.scripted:ScriptedRobot`` processes
-on loopback, follows ``GroundTruth`` and reports sim seconds per wall second (target: >= 50x
-real time on a 2-core machine). The physics alone is measured in the same run, side by side, by
-stepping ``World`` in this process with the same kind of commands.
+Starts a real router, the ``world`` agent and three ``agents.scripted:ScriptedRobot`` processes on
+loopback, follows the world's heartbeat (its sim time, 5 Hz wall) and reports sim seconds per wall
+second (target: >= 50x real time on a 2-core machine). The physics alone is measured in the same
+run, side by side, by stepping ``World`` in this process with the same kind of commands.
 
     python -m benchmarks.world [--sim-seconds 60] [--scenario scenarios/paper.toml]
 
