@@ -31,7 +31,6 @@ import argparse
 import asyncio
 import json
 import os
-import socket
 import statistics
 import subprocess
 import sys
@@ -46,7 +45,7 @@ from protocol.bus import Bus
 from protocol.codec import encode
 from protocol.messages import Header, Pose, Sense, SensedRobot
 from protocol.topics import SENSE, Topic
-from protocol.transport import TransportConfig, ZenohTransport
+from protocol.transport import TransportConfig, ZenohTransport, free_loopback_endpoint
 
 RUN = "bench"
 #: Throughput runs on a topic of its own that batches (as raw zenoh does by default): SENSE is
@@ -342,9 +341,7 @@ def readline(proc: subprocess.Popen[str]) -> str:
 
 def start_router() -> tuple[subprocess.Popen[str], str]:
     """``agents.router`` on a free loopback port, once it says ``ready``."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
+    endpoint = free_loopback_endpoint()
     proc = subprocess.Popen([sys.executable, "-m", "agents.router", "--listen", endpoint],
                             stdout=subprocess.PIPE, text=True, cwd=ROOT, start_new_session=True)
     if not readline(proc).startswith("ready"):

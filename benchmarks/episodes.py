@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import socket
 import statistics
 import subprocess
 import sys
@@ -20,20 +19,16 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from protocol.transport import free_loopback_endpoint
+
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_PLAN = (("paper", 20), ("goal-change", 10), ("obstacles", 10))
-
-
-def free_endpoint() -> str:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
 def run_episode(scenario: str, seed: int, out_dir: Path) -> dict[str, Any]:
     """One episode's ``--json`` summary (plus the exit code)."""
     cmd = [sys.executable, "-m", "agents.cli", "run", scenario, "--seed", str(seed), "--json",
-           "--speed", "max", "--listen", free_endpoint(), "--run", f"{scenario}-{seed}",
+           "--speed", "max", "--listen", free_loopback_endpoint(), "--run", f"{scenario}-{seed}",
            "--out", str(out_dir / f"{scenario}-{seed}.mcap")]
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=1800)
     try:

@@ -16,7 +16,6 @@ import argparse
 import asyncio
 import math
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -26,15 +25,9 @@ from agents.lifetime import PARENT_ENV
 from protocol import messages as m
 from protocol import topics as t
 from protocol.bus import Bus
-from protocol.transport import TransportConfig, ZenohTransport
+from protocol.transport import TransportConfig, ZenohTransport, free_loopback_endpoint
 
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def free_endpoint() -> str:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
 def spawn(args: list[str]) -> subprocess.Popen[bytes]:
@@ -46,7 +39,7 @@ def spawn(args: list[str]) -> subprocess.Popen[bytes]:
 
 async def measure_processes(scenario: Path, sim_seconds: float, encoding: str,
                             mode: str) -> float:
-    endpoint = free_endpoint()
+    endpoint = free_loopback_endpoint()
     router = spawn(["agents.router", "--listen", endpoint])
     assert router.stdout is not None
     router.stdout.readline()  # "ready …": the router listens

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import socket
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -25,10 +26,21 @@ __all__ = [
     "Transport",
     "TransportConfig",
     "ZenohTransport",
+    "free_loopback_endpoint",
 ]
 
 #: Where ``boxpush run`` opens its embedded router, and where agents connect by default.
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+
+def free_loopback_endpoint() -> str:
+    """A TCP loopback endpoint on a port that was free a moment ago (for a router or agent
+    that must not collide with another run's: tests, benchmarks)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
 
 DataCallback = Callable[[str, bytes], None]
 LivelinessCallback = Callable[[str, bool], None]

@@ -29,18 +29,19 @@ if _ROOT not in sys.path:
 
 from support import (  # noqa: E402 - only once the root is on sys.path
     Processes,
-    free_endpoint,
     kill_group,
     open_session,
     start_router,
     stop,
 )
 
+from protocol.transport import free_loopback_endpoint  # noqa: E402
+
 
 @pytest.fixture
 def router_endpoint(tmp_path: Path) -> Iterator[str]:
     """The endpoint of a freshly started router (``tcp/127.0.0.1:<port>``)."""
-    endpoint = free_endpoint()
+    endpoint = free_loopback_endpoint()
     router = start_router(endpoint, tmp_path / "router.log")
     try:
         yield endpoint

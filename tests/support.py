@@ -13,7 +13,6 @@ import asyncio
 import contextlib
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -30,7 +29,6 @@ __all__ = [
     "EVENT_TIMEOUT_S",
     "ROOT",
     "Processes",
-    "free_endpoint",
     "kill_group",
     "open_session",
     "spawn",
@@ -45,13 +43,6 @@ __all__ = [
 EVENT_TIMEOUT_S = 60.0
 #: The repository root: the working directory of spawned processes.
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def free_endpoint() -> str:
-    """A TCP loopback endpoint on a port that was free a moment ago."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
 #: Children in their own sessions die with the test process even if it is killed (the

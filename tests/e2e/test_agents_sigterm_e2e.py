@@ -9,10 +9,10 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
-from support import free_endpoint
 
 from agents.launch import RestartPolicy, episode_spec
 from agents.supervisor import Supervisor
+from protocol.transport import free_loopback_endpoint
 
 ROOT = Path(__file__).resolve().parents[2]
 #: The issue's bound for a clean exit after SIGTERM.
@@ -22,7 +22,7 @@ EVENT_TIMEOUT_S = 60.0
 
 
 def never_restart(tmp_path: Path) -> Supervisor:
-    spec = episode_spec("sigterm", free_endpoint(), robots=3,
+    spec = episode_spec("sigterm", free_loopback_endpoint(), robots=3,
                         scenario=ROOT / "scenarios" / "paper.toml", seed=3, speed="1",
                         out=tmp_path / "sigterm.mcap")
     agents = tuple(replace(a, restart=RestartPolicy("never")) for a in spec.agents)

@@ -18,7 +18,8 @@ from typing import Any
 
 import pytest
 from mcap.reader import make_reader
-from support import free_endpoint
+
+from protocol.transport import free_loopback_endpoint
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -27,8 +28,8 @@ ROOT = Path(__file__).resolve().parents[2]
 def run_episode(tmp_path: Path, scenario: str, seed: int) -> tuple[dict[str, Any], Path]:
     out = tmp_path / f"{scenario}-{seed}.mcap"
     cmd = [sys.executable, "-m", "agents.cli", "run", scenario, "--seed", str(seed), "--json",
-           "--speed", "max", "--listen", free_endpoint(), "--run", f"e2e-{scenario}-{seed}",
-           "--out", str(out)]
+           "--speed", "max", "--listen", free_loopback_endpoint(),
+           "--run", f"e2e-{scenario}-{seed}", "--out", str(out)]
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900)
     assert proc.stdout, f"no summary; stderr:\n{proc.stderr[-3000:]}"
     summary: dict[str, Any] = json.loads(proc.stdout)

@@ -9,7 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from support import free_endpoint
+from protocol.transport import free_loopback_endpoint
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -38,7 +38,8 @@ def test_scheduled_faults_are_applied_at_their_sim_time(tmp_path: Path) -> None:
     scenario = tmp_path / "faults.toml"
     scenario.write_text(SCENARIO)
     cmd = [sys.executable, "-m", "agents.cli", "run", str(scenario), "--json", "--speed", "max",
-           "--listen", free_endpoint(), "--run", "faults", "--out", str(tmp_path / "f.mcap")]
+           "--listen", free_loopback_endpoint(), "--run", "faults",
+           "--out", str(tmp_path / "f.mcap")]
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900)
     summary = json.loads(proc.stdout)
     faults = summary["faults"]
@@ -55,7 +56,7 @@ def test_a_bad_scenario_fails_before_anything_starts(tmp_path: Path) -> None:
     bad = tmp_path / "bad.toml"
     bad.write_text('[[events]]\nat = 3.0\nfault = "kill"\n')
     proc = subprocess.run([sys.executable, "-m", "agents.cli", "run", str(bad), "--listen",
-                           free_endpoint()], cwd=ROOT, capture_output=True, text=True,
+                           free_loopback_endpoint()], cwd=ROOT, capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 2
     assert str(bad) in proc.stderr and "events[0]" in proc.stderr, proc.stderr

@@ -7,17 +7,17 @@ import signal
 from pathlib import Path
 
 import pytest
-from support import free_endpoint
 
 from agents.launch import AgentSpec, LaunchSpec, RestartPolicy
 from agents.supervisor import AgentFailedToStart, Supervisor
+from protocol.transport import free_loopback_endpoint
 
 EVENT_TIMEOUT_S = 60.0
 
 
 
 def spec(*agents: AgentSpec) -> LaunchSpec:
-    return LaunchSpec(run="suptest", endpoint=free_endpoint(), agents=agents)
+    return LaunchSpec(run="suptest", endpoint=free_loopback_endpoint(), agents=agents)
 
 
 def test_restart_on_failure_after_sigkill(tmp_path: Path) -> None:
