@@ -27,6 +27,7 @@ __all__ = [
     "DEFAULT_PUSH_CONE",
     "box_to_world",
     "feasible",
+    "half_turn_error",
     "net_wrench",
     "perimeter_point",
     "robot_positions",
@@ -45,6 +46,12 @@ def wrap_angle(angle: ArrayLike) -> FloatArray:
     """Wrap angles to [-pi, pi)."""
     a = np.asarray(angle, dtype=np.float64)
     return np.asarray((a + np.pi) % (2.0 * np.pi) - np.pi)
+
+
+def half_turn_error(angle: float, target: float) -> float:
+    """How far ``angle`` is from ``target``, in [0, pi/2]: modulo a half turn, because a
+    rectangle turned by pi looks, and is judged, the same."""
+    return abs((angle - target + math.pi / 2) % math.pi - math.pi / 2)
 
 
 def perimeter_point(beta: ArrayLike, size: tuple[float, float]) -> tuple[FloatArray, FloatArray]:

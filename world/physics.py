@@ -31,7 +31,7 @@ import numpy as np
 import pymunk
 from pymunk import Vec2d
 
-from world.geometry import feasible, perimeter_point, robot_positions
+from world.geometry import feasible, half_turn_error, perimeter_point, robot_positions
 from world.readings import (
     BoxState,
     ObstacleReading,
@@ -320,9 +320,7 @@ class World:
             return False
         if goal.theta is None:
             return True
-        # The box is symmetric under a half turn, so compare orientations modulo pi.
-        diff = (angle - goal.theta + math.pi / 2) % math.pi - math.pi / 2
-        return abs(diff) <= math.radians(g.angle_tolerance)
+        return half_turn_error(angle, goal.theta) <= math.radians(g.angle_tolerance)
 
     def _robot_state(self, i: int, rid: str) -> RobotState:
         body, plan = self._scene.robots[i], self._log.plans.get(rid)

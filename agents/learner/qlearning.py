@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from agents.learner import ga
 from agents.learner.params import GAParams, QParams
-from world.geometry import net_wrench, perimeter_point, wrap_angle
+from world.geometry import half_turn_error, net_wrench, perimeter_point, wrap_angle
 
 __all__ = ["Catalogue", "alpha_of", "catalogue", "choose", "nearest_action", "reward",
            "state_bin", "update"]
@@ -129,12 +129,11 @@ def update(q: FloatArray, visits: IntArray, s: int, a: int, r: float, s_next: in
 
 def reward(prev_dist: float, dist: float, prev_angle_err: float | None = None,
            angle_err: float | None = None, weight: float = QParams.orientation_weight) -> float:
-    """r = D_{i-1} - D_i, plus ``weight`` per radian of orientation error removed (if given)."""
+    """r = D_{i-1} - D_i, plus ``weight`` per radian of orientation error removed (if given).
+
+    Orientation errors count modulo a half turn, as the world judges them and the leader
+    computes the reward it reports (``agents.robot.strategy.reward``)."""
     r = prev_dist - dist
     if prev_angle_err is not None and angle_err is not None:
-        r += weight * (abs(_wrap(prev_angle_err)) - abs(_wrap(angle_err)))
+        r += weight * (half_turn_error(prev_angle_err, 0.0) - half_turn_error(angle_err, 0.0))
     return r
-
-
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2 * math.pi) - math.pi

@@ -15,7 +15,7 @@ import math
 from agents.learner.qlearning import state_bin
 from agents.robot.params import BehaviourParams, RobotParams
 from protocol.messages import GoalPose, Pose
-from world.geometry import world_to_box
+from world.geometry import half_turn_error, world_to_box
 
 __all__ = ["alpha", "alpha_bin", "goal_distance", "goal_reached", "orientation_error", "reward",
            "step_duration", "xyt"]
@@ -45,9 +45,7 @@ def goal_distance(box: Pose, goal: GoalPose) -> float:
 
 def orientation_error(box: Pose, goal: GoalPose) -> float:
     """|box angle - goal angle| modulo a half turn (0 when the goal has no angle)."""
-    if goal.theta is None:
-        return 0.0
-    return abs((box.theta - goal.theta + math.pi / 2) % math.pi - math.pi / 2)
+    return 0.0 if goal.theta is None else half_turn_error(box.theta, goal.theta)
 
 
 def reward(before: Pose, after: Pose, goal: GoalPose, orientation_weight: float) -> float:

@@ -10,6 +10,8 @@ import pytest
 
 from agents.learner import qlearning as ql
 from agents.learner.params import GAParams, QParams
+from agents.robot import strategy
+from protocol.messages import GoalPose, Pose
 from world.geometry import DEFAULT_PUSH_CONE, feasible, robot_positions
 
 PARAMS = QParams()
@@ -62,6 +64,21 @@ def test_reward_is_positive_when_the_box_approaches() -> None:
     assert ql.reward(5.0, 5.0, 0.1, 0.5, weight=10.0) < 0
     assert ql.reward(5.0, 5.0, 2 * math.pi + 0.2, 0.1, weight=1.0) == pytest.approx(0.1)
     assert ql.reward(5.0, 4.0, None, 0.3) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_the_reward_is_the_one_the_leader_reports(seed: int) -> None:
+    # The learner predicts the reward the leader will compute: errors modulo a half turn, so a
+    # box nearly a half turn off an oriented goal is nearly at it.
+    rng = np.random.default_rng(seed)
+    goal = GoalPose(x=200.0, y=200.0, theta=float(rng.uniform(-3, 3)))
+    before = Pose(x=float(rng.uniform(0, 400)), y=100.0, theta=float(rng.uniform(-7, 7)))
+    after = Pose(x=before.x + 5.0, y=110.0, theta=before.theta + float(rng.uniform(-2, 2)))
+    leader = strategy.reward(before, after, goal, 36.0)
+    learner = ql.reward(strategy.goal_distance(before, goal), strategy.goal_distance(after, goal),
+                        before.theta - goal.theta, after.theta - goal.theta, weight=36.0)
+    assert learner == pytest.approx(leader)
+    assert ql.reward(5.0, 5.0, math.pi - 0.1, 0.0, weight=1.0) == pytest.approx(0.1)
 
 
 def test_choose_is_greedy_with_seeded_tie_breaks_and_explores() -> None:
