@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import math
 
-from agents.learner.qlearning import state_bin
+from agents.learner.qlearning import alpha_of, state_bin
 from agents.robot.params import BehaviourParams, RobotParams
 from protocol.messages import GoalPose, Pose
-from world.geometry import half_turn_error, world_to_box
+from world.geometry import half_turn_error
 
 __all__ = ["alpha", "alpha_bin", "goal_distance", "goal_reached", "orientation_error", "reward",
            "step_duration", "xyt"]
@@ -28,9 +28,8 @@ def xyt(pose: Pose) -> tuple[float, float, float]:
     return pose.x, pose.y, pose.theta
 
 def alpha(box: Pose, goal: GoalPose) -> float:
-    """The goal direction in the box frame, in [0, 2 pi)."""
-    lx, ly = world_to_box(xyt(box), [goal.x, goal.y]).tolist()
-    return math.atan2(ly, lx) % _TWO_PI
+    """The goal direction in the box frame, in [0, 2 pi): the learner's alpha."""
+    return alpha_of(xyt(box), (goal.x, goal.y)) % _TWO_PI
 
 
 def alpha_bin(angle: float, bins: int) -> int:
