@@ -18,6 +18,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from agents.learner.params import QParams
 from world.geometry import DEFAULT_PUSH_CONE
 from world.scenario import Defaults, Scenario, load_scenario
 
@@ -126,10 +127,10 @@ class BehaviourParams:
     #: Stagnant rounds in a row (see above) after which the leader plans one round itself:
     #: its fallback is known to move the box, so the team never stalls for good.
     stagnant_takeover: int = 2
-    #: Bins of alpha, the goal's angle in the box frame (the learner's QParams.n_bins).
-    alpha_bins: int = 16
-    #: Reward per radian of orientation error removed (the learner's QParams default).
-    orientation_weight: float = 36.0
+    #: Bins of alpha, the goal's angle in the box frame: the learner's, so states agree.
+    alpha_bins: int = QParams.n_bins
+    #: Reward per radian of orientation error removed: the learner's, so rewards agree.
+    orientation_weight: float = QParams.orientation_weight
     #: Failed rounds (Blocked, timeout) in a row after which the leader's fallback plans.
     fallback_after_failures: int = 2
     #: The fallback aims its pushes this far inside the friction cone (box may turn a little).
