@@ -31,6 +31,7 @@ on a second thread, (a) on the caller's), with the ratios (b)/(a) of each.
 from __future__ import annotations
 
 import argparse
+import functools
 import io
 import json
 import statistics
@@ -149,12 +150,14 @@ def recorder_ingest(payloads: Traffic, path: Path) -> None:
     writer.finish()
 
 
+_verdict_validator = functools.cache(verdict_validator)  # built once per model, on first use
+
+
 def verdict_alone(payloads: Traffic, path: Path) -> None:
     """(v) the recorder's validation of every payload (:mod:`protocol.verdict`), nothing
     written."""
-    validators = {model: verdict_validator(model) for model in {model for *_, model in payloads}}
     for _key, payload, model in payloads:
-        validators[model].validate_json(payload)
+        _verdict_validator(model).validate_json(payload)
 
 
 def model_validation_alone(payloads: Traffic, path: Path) -> None:
