@@ -33,7 +33,6 @@ __all__ = [
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
 
-
 def free_loopback_endpoint() -> str:
     """A TCP loopback endpoint on a port that was free a moment ago (for a router or agent
     that must not collide with another run's: tests, benchmarks)."""

@@ -92,8 +92,6 @@ class Push:
 Command = Drive | Push
 
 
-
-
 def mean_footprint_radius(size: tuple[float, float]) -> float:
     """Mean distance of a w x h rectangle's points from its centre (closed form).
 

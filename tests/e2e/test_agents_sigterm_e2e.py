@@ -20,7 +20,6 @@ EXIT_WITHIN_S = 2.0
 EVENT_TIMEOUT_S = 60.0
 
 
-
 def never_restart(tmp_path: Path) -> Supervisor:
     spec = episode_spec("sigterm", free_loopback_endpoint(), robots=3,
                         scenario=ROOT / "scenarios" / "paper.toml", seed=3, speed="1",

@@ -24,7 +24,6 @@ from protocol.transport import free_loopback_endpoint
 ROOT = Path(__file__).resolve().parents[2]
 
 
-
 def run_episode(tmp_path: Path, scenario: str, seed: int) -> tuple[dict[str, Any], Path]:
     out = tmp_path / f"{scenario}-{seed}.mcap"
     cmd = [sys.executable, "-m", "agents.cli", "run", scenario, "--seed", str(seed), "--json",

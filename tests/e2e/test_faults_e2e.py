@@ -33,7 +33,6 @@ agent = "learner"
 """
 
 
-
 def test_scheduled_faults_are_applied_at_their_sim_time(tmp_path: Path) -> None:
     scenario = tmp_path / "faults.toml"
     scenario.write_text(SCENARIO)

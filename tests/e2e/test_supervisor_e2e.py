@@ -15,7 +15,6 @@ from protocol.transport import free_loopback_endpoint
 EVENT_TIMEOUT_S = 60.0
 
 
-
 def spec(*agents: AgentSpec) -> LaunchSpec:
     return LaunchSpec(run="suptest", endpoint=free_loopback_endpoint(), agents=agents)
 
