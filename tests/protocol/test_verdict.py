@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import random
-from collections.abc import Iterator
 from typing import Any
 
 import pytest
@@ -20,56 +19,7 @@ from protocol import messages as m
 from protocol.codec import encode
 from protocol.verdict import UnsupportedModel, verdict_validator
 from tests.protocol.examples import EXAMPLES, with_header
-
-#: Values a leaf is replaced with: other types, JSON's non-finite extensions, edge numbers.
-REPLACEMENTS: tuple[str, ...] = (
-    "null", "true", "0", "-1", "1.5", "-1e-9", "1e999", "-1e999", "NaN", "Infinity", '""',
-    '"x"', '"1.5"', '"AAEC"', "[]", "[1]", "{}", '{"a": 1}', "4294967296", "1e308",
-)
-
-
-def paths(node: Any, prefix: tuple[str | int, ...] = ()) -> Iterator[tuple[str | int, ...]]:
-    """Every position in a parsed JSON document (containers and leaves)."""
-    if prefix:
-        yield prefix
-    if isinstance(node, dict):
-        for key, value in node.items():
-            yield from paths(value, (*prefix, key))
-    elif isinstance(node, list):
-        for index, value in enumerate(node):
-            yield from paths(value, (*prefix, index))
-
-
-def replaced(doc: Any, path: tuple[str | int, ...], raw: str | None) -> bytes:
-    """``doc`` with the value at ``path`` replaced by the JSON text ``raw`` (None: removed)."""
-    marker = "\u0000MARK\u0000"
-    copy = json.loads(json.dumps(doc))
-    parent = copy
-    for step in path[:-1]:
-        parent = parent[step]
-    if raw is None:
-        del parent[path[-1]]
-        return json.dumps(copy).encode()
-    parent[path[-1]] = marker
-    return json.dumps(copy).replace(json.dumps(marker), raw).encode()
-
-
-def mutations(payload: bytes, rng: random.Random) -> Iterator[bytes]:
-    """The payload itself, then its mutations (see the module docstring)."""
-    doc = json.loads(payload)
-    yield payload
-    yield json.dumps({**doc, "unexpected": 1}).encode()
-    yield b"[]"
-    yield b"not json"
-    yield payload[: len(payload) // 2]
-    for path in paths(doc):
-        if isinstance(path[-1], str):
-            yield replaced(doc, path, None)
-        for raw in REPLACEMENTS:
-            yield replaced(doc, path, raw)
-        parent_is_dict = isinstance(path[-1], str)
-        if parent_is_dict:  # an unknown key next to this one, in a nested object
-            yield replaced(doc, (*path[:-1], "zz_extra"), rng.choice(REPLACEMENTS))
+from tests.protocol.mutations import mutations
 
 
 def verdicts(model: type[m.Message], payload: bytes) -> tuple[Any, Any]:
