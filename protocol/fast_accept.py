@@ -1,0 +1,213 @@
+"""A fast, one-sided judge of a model's JSON: msgspec Structs compiled from the model's schema.
+
+The recorder must judge every payload it records (valid or invalid, per channel), and pydantic's
+verdict, even without building the model (:mod:`protocol.verdict`), costs 1-3 µs a message:
+more than writing it. msgspec decodes the same JSON into typed Structs three to four times
+faster (``benchmarks/recorder.py``, case ``(f)``). Its rules are not pydantic's, though, so it
+is used only where it can be made *conservative*:
+
+    whatever :func:`fast_acceptor`'s decoder accepts, the model accepts.
+
+Its refusals prove nothing: the recorder hands every payload it refuses to the exact verdict,
+which is the authority, so the recorded verdicts are pydantic's own. The compiler guarantees the
+one-sided rule node by node, from the model's pydantic-core schema:
+
+* ``str``, ``bool``: msgspec takes only JSON strings and booleans; pydantic's lax mode takes those
+  and more (numbers for strings are refused by both; ``"true"`` for a bool by msgspec only).
+* ``int``: a JSON integer within 64 bits, the same bounds; pydantic also takes ``1.0`` and
+  ``"1"``, msgspec refuses them.
+* ``float``: a JSON number, the same bounds; with ``allow_inf_nan=False`` also bounded by the
+  largest finite float (msgspec refuses ``1e999`` and JSON's ``NaN``/``Infinity`` extensions
+  anyway).
+* ``literal`` of strings, ``nullable``, ``list``, ``dict`` with string keys, ``union`` (msgspec
+  picks a member by JSON type; pydantic accepts when any member does), ``default`` (a field may
+  be missing), model fields with ``extra="forbid"`` → ``forbid_unknown_fields``.
+* anything else (``bytes``, whose base64 rules differ; validators; aliases; constraints the list
+  above does not name; config keys it does not know) raises :class:`UnsupportedModel`, and the
+  recorder judges that model with the exact verdict alone.
+
+``tests/protocol/test_fast_accept.py`` holds the rule on the verdict corpus of every protocol
+model plus JSON-level edge cases (surrogates, invalid UTF-8, duplicate keys, number forms).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from typing import Annotated, Any, Literal, Union
+
+import msgspec
+from pydantic import BaseModel
+
+from protocol.verdict import UnsupportedModel
+
+__all__ = ["fast_acceptor"]
+
+_FINITE_MAX = sys.float_info.max
+#: Keys that only describe a node (titles, JSON-schema hints) and change no verdict.
+_DESCRIPTIVE = frozenset({"type", "metadata", "ref", "serialization"})
+#: Model config keys that leave validation of JSON as the compiler assumes it.
+_CONFIG_KEYS = frozenset({"title", "extra_fields_behavior", "allow_inf_nan", "ser_json_bytes",
+                          "val_json_bytes", "ser_json_timedelta", "ser_json_inf_nan"})
+
+
+def fast_acceptor(model: type[BaseModel]) -> msgspec.json.Decoder[Any]:
+    """A msgspec decoder of ``model``'s JSON that accepts only payloads ``model`` accepts.
+
+    Raises :class:`UnsupportedModel` when some part of the model cannot be carried over
+    conservatively (see the module docstring); the caller then judges with pydantic alone.
+    """
+    compiler = _Compiler(model.__name__)
+    target = compiler.type_of(dict(model.__pydantic_core_schema__), {})
+    try:
+        return msgspec.json.Decoder(target)
+    except TypeError as exc:  # msgspec cannot decode this type combination (some unions)
+        raise UnsupportedModel(f"{model.__name__}: msgspec cannot decode it: {exc}") from exc
+
+
+class _Compiler:
+    """Turns one model's pydantic-core schema into msgspec types (Structs for models)."""
+
+    def __init__(self, where: str) -> None:
+        self.where = where
+        self.definitions: dict[str, dict[str, Any]] = {}
+        self.compiled: dict[str, Any] = {}
+        self.building: set[str] = set()
+
+    def refuse(self, what: str) -> UnsupportedModel:
+        return UnsupportedModel(f"{self.where}: {what} has no conservative fast acceptor")
+
+    def only(self, node: dict[str, Any], *keys: str) -> None:
+        extra = set(node) - _DESCRIPTIVE - set(keys)
+        if extra:
+            raise self.refuse(f"a {node.get('type')!r} schema with {sorted(extra)}")
+
+    def type_of(self, node: dict[str, Any], config: dict[str, Any]) -> Any:
+        kind = node.get("type")
+        handler: Callable[[dict[str, Any], dict[str, Any]], Any] | None = getattr(
+            self, "_" + str(kind).replace("-", "_"), None)
+        if handler is None:
+            raise self.refuse(f"a {kind!r} schema")
+        return handler(node, config)
+
+    # --- scalars ---------------------------------------------------------------------------
+
+    def _str(self, node: dict[str, Any], config: dict[str, Any]) -> Any:
+        self.only(node)
+        return str
+
+    def _bool(self, node: dict[str, Any], config: dict[str, Any]) -> Any:
+        self.only(node)
+        return bool
+
+    def _int(self, node: dict[str, Any], config: dict[str, Any]) -> Any:
+        self.only(node, "ge", "gt", "le", "lt")
+        bounds = {key: node[key] for key in ("ge", "gt", "le", "lt") if key in node}
+        return Annotated[int, msgspec.Meta(**bounds)] if bounds else int
+
+    def _float(self, node: dict[str, Any], config: dict[str, Any]) -> Any:
+        self.only(node, "ge", "gt", "le", "lt", "allow_inf_nan")
+        bounds = {key: node[key] for key in ("ge", "gt", "le", "lt") if key in node}
+        if not node.get("allow_inf_nan", config.get("allow_inf_nan", True)):
+            # Finite only: close whichever side is open at the largest finite float.
+            if "ge" not in bounds and "gt" not in bounds:
+                bounds["ge"] = -_FINITE_MAX
+            if "le" not in bounds and "lt" not in bounds:
+                bounds["le"] = _FINITE_MAX
+        return Annotated[float, msgspec.Meta(**bounds)] if bounds else float
+
+    def _literal(self, node: dict[str, Any], config: dict[str, Any]) -> Any:
+        self.only(node, "expected")
+        expected = node["expected"]
+        if not expected or not all(type(value) is str for value in expected):
+            raise self.refuse("a literal of anything but strings")
+        return Literal[tuple(expected)]
+
+    # --- containers ------------------------------------------------------------------------
+
+    def _nullable(self, node: dict[str, Any], config: dict[str, Any]) -> Any:
+        self.only(node, "schema")
+        return Union[self.type_of(node["schema"], config), None]  # noqa: UP007 (a runtime value)
+
+    def _list(self, node: dict[str, Any], config: dict[str, Any]) -> Any:
+        self.only(node, "items_schema")
+        if "items_schema" not in node:
+            raise self.refuse("a list of anything")
+        return list[self.type_of(node["items_schema"], config)]  # type: ignore[misc]
+
+    def _dict(self, node: dict[str, Any], config: dict[str, Any]) -> Any:
+        self.only(node, "keys_schema", "values_schema")
+        if "keys_schema" not in node or "values_schema" not in node:
+            raise self.refuse("a dict of anything")
+        if self.type_of(node["keys_schema"], config) is not str:
+            raise self.refuse("a dict with keys other than plain strings")
+        return dict[str, self.type_of(node["values_schema"], config)]  # type: ignore[misc]
+
+    def _union(self, node: dict[str, Any], config: dict[str, Any]) -> Any:
+        self.only(node, "choices", "mode")
+        choices = node["choices"]
+        if not all(isinstance(choice, dict) for choice in choices):
+            raise self.refuse("a labelled union")
+        return Union[tuple(self.type_of(choice, config) for choice in choices)]  # noqa: UP007
+
+    # --- models ----------------------------------------------------------------------------
+
+    def _definitions(self, node: dict[str, Any], config: dict[str, Any]) -> Any:
+        self.only(node, "schema", "definitions")
+        for definition in node["definitions"]:
+            self.definitions[definition["ref"]] = definition
+        return self.type_of(node["schema"], config)
+
+    def _definition_ref(self, node: dict[str, Any], config: dict[str, Any]) -> Any:
+        self.only(node, "schema_ref")
+        ref = node["schema_ref"]
+        if ref not in self.compiled:
+            if ref in self.building or ref not in self.definitions:
+                raise self.refuse(f"a recursive or unknown reference {ref!r}")
+            self.building.add(ref)
+            self.compiled[ref] = self.type_of(self.definitions[ref], config)
+            self.building.discard(ref)
+        return self.compiled[ref]
+
+    def _model(self, node: dict[str, Any], config: dict[str, Any]) -> Any:
+        self.only(node, "cls", "config", "custom_init", "root_model", "schema", "post_init")
+        name = getattr(node.get("cls"), "__name__", self.where)
+        model_config = dict(node.get("config") or {})
+        fields_node = node["schema"]
+        if (node.get("custom_init") or node.get("root_model") or node.get("post_init")
+                or set(model_config) - _CONFIG_KEYS or fields_node.get("type") != "model-fields"
+                or fields_node.get("computed_fields")):
+            raise self.refuse(f"model {name} (validators, custom init or config)")
+        self.only(fields_node, "fields", "model_name", "computed_fields")
+        fields = [self._field(field_name, field, model_config)
+                  for field_name, field in fields_node["fields"].items()]
+        forbid = model_config.get("extra_fields_behavior", "ignore") == "forbid"
+        return msgspec.defstruct(name, fields, kw_only=True, forbid_unknown_fields=forbid)
+
+    def _field(self, name: str, field: dict[str, Any], config: dict[str, Any]) -> tuple[Any, ...]:
+        self.only(field, "schema", "serialization_alias", "serialization_exclude", "frozen")
+        schema = field["schema"]
+        if schema.get("type") != "default":
+            return (name, self.type_of(schema, config))
+        self.only(schema, "schema", "default", "default_factory", "default_factory_takes_data")
+        target = self.type_of(schema["schema"], config)
+        if schema.get("default_factory_takes_data"):
+            raise self.refuse(f"field {name}'s default factory that reads the data")
+        if "default_factory" not in schema:
+            return (name, target, _default_value(schema["default"], name, self))
+        factory = schema["default_factory"]
+        if isinstance(factory, type) and issubclass(factory, BaseModel):
+            # The default model, as its Struct: what the model's dump decodes to.
+            dump = factory().model_dump_json()
+            return (name, target, msgspec.field(
+                default_factory=lambda: msgspec.json.decode(dump, type=target)))
+        if factory in (list, dict):
+            return (name, target, msgspec.field(default_factory=factory))
+        raise self.refuse(f"field {name}'s default factory {factory!r}")
+
+
+def _default_value(value: object, name: str, compiler: _Compiler) -> object:
+    """A plain default msgspec can hold as it is: a scalar, None, or an empty container."""
+    if value is None or type(value) in (str, int, float, bool) or value in ([], {}):
+        return value
+    raise compiler.refuse(f"field {name}'s default {value!r}")
