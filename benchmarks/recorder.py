@@ -10,12 +10,14 @@ stamp each message with ``time.time_ns()`` as its log time:
 * ``(a) mcap Writer``: ``mcap.writer.Writer`` with the recorder's chunking (256 KiB) and
   compression (zstd), one channel per key looked up in a dict; no validation. The baseline.
 * ``(b) recorder ingest``: :meth:`protocol.log.TrafficWriter.write_many` of every burst,
-  exactly what the recorder's subscription handler does: key → channel lookup, pydantic
-  validation (the model's verdict, :mod:`protocol.verdict`), publish time and sequence from the
-  validated header, append to the open chunk (compressed and written by the writer's background
-  thread), the Foxglove camera copy.
-* ``(v) verdict validation alone`` and ``(w) McapWriter alone`` (no validation): where (b)'s
-  time goes; ``(m) model validation alone``: what building the models would cost instead of (v).
+  exactly what the recorder's subscription handler does: key → channel lookup, the payload
+  judged (the model's fast acceptor, :mod:`protocol.fast_accept`; a camera frame, or whatever the
+  acceptor refuses, by pydantic: :mod:`protocol.verdict`, the model), publish time and sequence
+  from the judged header, append to the open chunk (compressed and written by the writer's
+  background thread), the Foxglove camera copy.
+* ``(f) fast acceptor alone`` and ``(w) McapWriter alone`` (no validation): where (b)'s time
+  goes; ``(v) verdict alone`` and ``(m) model validation alone``: what pydantic's exact verdict,
+  and building the models, would cost instead of (f).
 
 The traffic imitates a run of three robots: per world tick three ``Sense``, three ``Drive``, one
 ``GroundTruth`` and one ``WorldState``, a ``Heartbeat`` of each of seven agents every ten ticks,
@@ -47,9 +49,10 @@ from mcap.writer import CompressionType, Writer
 from protocol import messages as m
 from protocol import topics as t
 from protocol.codec import encode, schema_bytes
+from protocol.fast_accept import fast_acceptor
 from protocol.log import CHUNK_SIZE, TrafficWriter
 from protocol.mcap_writer import McapWriter
-from protocol.verdict import verdict_validator
+from protocol.verdict import UnsupportedModel, verdict_validator
 
 RUN = "bench"
 ROBOTS = ("robot-1", "robot-2", "robot-3")
@@ -153,6 +156,21 @@ def recorder_ingest(payloads: Traffic, path: Path) -> None:
 _verdict_validator = functools.cache(verdict_validator)  # built once per model, on first use
 
 
+@functools.cache
+def _fast_decode(model: type[m.Message]) -> Callable[[bytes], object]:
+    """The model's fast acceptor, or (a camera frame) the model's own validation."""
+    try:
+        return fast_acceptor(model).decode
+    except UnsupportedModel:
+        return model.__pydantic_validator__.validate_json
+
+
+def fast_alone(payloads: Traffic, path: Path) -> None:
+    """(f) the recorder's judgement of every payload on its fast path, nothing written."""
+    for _key, payload, model in payloads:
+        _fast_decode(model)(payload)
+
+
 def verdict_alone(payloads: Traffic, path: Path) -> None:
     """(v) the recorder's validation of every payload (:mod:`protocol.verdict`), nothing
     written."""
@@ -184,6 +202,7 @@ def writer_alone(payloads: Traffic, path: Path) -> None:
 CASES: dict[str, Callable[[Traffic, Path], None]] = {
     "(a) mcap Writer": raw_mcap,
     "(b) recorder ingest": recorder_ingest,
+    "(f) fast acceptor alone": fast_alone,
     "(v) verdict alone": verdict_alone,
     "(m) model validation": model_validation_alone,
     "(w) McapWriter alone": writer_alone,

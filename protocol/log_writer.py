@@ -2,10 +2,16 @@
 
 :meth:`TrafficWriter.write_many` is the recorder's hot path: per sample a dict lookup from key to
 channel (the first payload of a key pays for ``topic_for_key`` and the channel registration), one
-pydantic validation (the model's verdict, :mod:`protocol.verdict`), one append to the open chunk.
-Validation is what makes a log trustworthy (every payload is counted valid or invalid, per channel)
-and it also yields the header, so the publish time and sequence number cost nothing extra. A
-payload that fails validation takes the slow path: it is recorded as it came, counted, and its
+judgement of the payload, one append to the open chunk. Judging is what makes a log trustworthy
+(every payload is counted valid or invalid, per channel) and it also yields the header, so the
+publish time and sequence number cost nothing extra. A payload is judged in two steps:
+
+1. the model's fast acceptor (:mod:`protocol.fast_accept`, msgspec), which accepts only payloads
+   the model accepts: the canonical JSON every agent publishes passes here;
+2. whatever it refuses, the model's exact verdict (:mod:`protocol.verdict`, pydantic), the
+   authority: lax-mode JSON (``"seq": 1.0``) is valid there, anything else is invalid.
+
+A payload that fails the verdict takes the slow path: it is recorded as it came, counted, and its
 header salvaged if it has one.
 """
 
@@ -17,12 +23,13 @@ import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 from pydantic import ValidationError
 from pydantic_core import SchemaValidator
 
 from protocol.codec import schema_bytes, schema_name
+from protocol.fast_accept import fast_acceptor
 from protocol.foxglove import image_message, image_schema
 from protocol.log_format import (
     CAMERA_TOPIC,
@@ -39,9 +46,18 @@ from protocol.log_format import (
 from protocol.mcap_writer import McapWriter
 from protocol.messages import CameraFrame, Message
 from protocol.topics import topic_for_key
-from protocol.verdict import verdict_validator
+from protocol.verdict import UnsupportedModel, verdict_validator
 
 _verdict_validator = functools.cache(verdict_validator)  # one per model, shared by channels
+
+
+@functools.cache
+def _fast_decode(model: type[Message]) -> Callable[[bytes], Any] | None:
+    """The bound ``decode`` of ``model``'s fast acceptor, or None when it has none."""
+    try:
+        return fast_acceptor(model).decode
+    except UnsupportedModel:
+        return None
 
 __all__ = ["MAX_CHANNELS", "ChannelCounts", "LogStatistics", "TrafficWriter"]
 
@@ -82,7 +98,8 @@ class LogStatistics:
 class _Channel:
     """A recorded key: its MCAP channel, its validator, its counts (mutable, hot)."""
 
-    __slots__ = ("camera", "id", "invalid", "key", "last_error", "model", "valid", "validator")
+    __slots__ = ("camera", "fast", "id", "invalid", "key", "last_error", "model", "valid",
+                 "validator")
 
     def __init__(self, key: str, channel_id: int, model: type[Message] | None) -> None:
         self.key = key
@@ -95,6 +112,7 @@ class _Channel:
             None if model is None else
             model.__pydantic_validator__ if self.camera  # type: ignore[assignment]
             else _verdict_validator(model))
+        self.fast = None if model is None or self.camera else _fast_decode(model)
         self.valid = self.invalid = 0
         self.last_error: str | None = None
 
@@ -134,8 +152,9 @@ class TrafficWriter:
         written for its log time; returns how many were valid.
 
         The recorder's hot path (one call per burst the bus delivers): per sample a dict lookup
-        from key to channel, one validation, one append to the open chunk. The clock is read
-        per sample, not once per burst, so log times keep the order of arrival.
+        from key to channel, one judgement (fast acceptor, else the exact verdict), one append
+        to the open chunk. The clock is read per sample, not once per burst, so log times keep
+        the order of arrival.
         """
         channels, add, valid = self._channels, self._add, 0
         for key, payload in samples:
@@ -144,6 +163,20 @@ class TrafficWriter:
             if channel is None:
                 self._overflow += 1
                 continue
+            fast = channel.fast
+            if fast is not None:
+                try:
+                    header = fast(payload).header
+                except Exception:
+                    pass
+                else:
+                    channel.valid += 1
+                    valid += 1
+                    wall = header.wall_time
+                    # log_format.wall_time_ns's rule, inlined: this line runs for every message.
+                    publish = int(wall * 1e9) if 0.0 < wall < _MAX_WALL_S else log_time
+                    add(channel.id, log_time, publish, header.seq, payload)
+                    continue
             validator = channel.validator
             if validator is None:
                 valid += self._write_schemaless(channel, payload, log_time)
@@ -160,7 +193,6 @@ class TrafficWriter:
                 continue
             header = msg["header"]
             wall = header["wall_time"]
-            # log_format.wall_time_ns's rule, inlined: this line runs for every message.
             publish = int(wall * 1e9) if 0.0 < wall < _MAX_WALL_S else log_time
             add(channel.id, log_time, publish, header["seq"], payload)
         return valid

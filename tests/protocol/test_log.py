@@ -170,6 +170,24 @@ def test_invalid_payloads_are_recorded_on_their_channel_and_counted(tmp_path: Pa
     assert {(topic, schema) for topic, schema, _ in logged} == {(key, "Drive")}
 
 
+def test_json_only_pydantics_lax_mode_accepts_is_valid_and_stamped(tmp_path: Path) -> None:
+    # The fast acceptor refuses these ("seq": 3.0 is no JSON integer, "7" no number); the exact
+    # verdict, the authority, accepts them, so they are valid and carry their header's stamp.
+    path = tmp_path / "lax.mcap"
+    key = DRIVE.key(RUN, "robot-1")
+    doc = json.loads(drive(3))
+    doc["header"]["seq"] = 3.0
+    doc["tick"] = "7"
+    lax = json.dumps(doc).encode()
+    assert Drive.model_validate_json(lax).header.seq == 3
+    writer = write(path, [(key, lax), (key, drive(4))])
+    counts = writer.statistics().channels[key]
+    assert (counts.valid, counts.invalid) == (2, 0)
+    (_, _, first), (_, _, second) = read_all(path)
+    assert (first.sequence, first.publish_time) == (3, int((WALL + 3) * 1e9))
+    assert first.data == lax and second.sequence == 4
+
+
 def test_an_invalid_payload_keeps_the_senders_stamp_when_it_has_one(tmp_path: Path) -> None:
     path = tmp_path / "s.mcap"
     write(path, [(DRIVE.key(RUN, "robot-1"), nan_drive(4)), (READY.key(RUN), b"[1, 2")])
