@@ -22,9 +22,10 @@ one-sided rule node by node, from the model's pydantic-core schema:
 * ``literal`` of strings, ``nullable``, ``list``, ``dict`` with string keys, ``union`` (msgspec
   picks a member by JSON type; pydantic accepts when any member does), ``default`` (a field may
   be missing), model fields with ``extra="forbid"`` → ``forbid_unknown_fields``.
-* anything else (``bytes``, whose base64 rules differ; validators; aliases; constraints the list
-  above does not name; config keys it does not know) raises :class:`UnsupportedModel`, and the
-  recorder judges that model with the exact verdict alone.
+* anything else raises :class:`UnsupportedModel`, and the recorder judges that model with the
+  exact verdict alone: validators, aliases, constraints the list above does not name, config
+  keys it does not know, and ``bytes`` (msgspec reads only standard padded base64; pydantic
+  writes the URL-safe alphabet, so every frame would be refused the fast way).
 
 ``tests/protocol/test_fast_accept.py`` holds the rule on the verdict corpus of every protocol
 model plus JSON-level edge cases (surrogates, invalid UTF-8, duplicate keys, number forms).
