@@ -3,11 +3,13 @@
 A recorder must judge every payload (valid or invalid, per channel) but never uses the model it
 would build: it stores the bytes it received. Building a frozen pydantic model, and every nested
 one, is about a fifth of ``model_validate_json``'s time (measured 3.4 µs → 2.8 µs a message on
-``benchmarks/recorder.py``'s traffic), and on the recorder's hot path validation is most of the
-work. :func:`verdict_validator` compiles, from the model's own pydantic-core schema, a validator
-that checks exactly the same field schemas (types, ranges, ``allow_inf_nan``, ``extra="forbid"``,
-defaults, base64 bytes) but outputs plain dicts: ``model`` → ``typed-dict``, ``model-field`` →
-``typed-dict-field``, a model used as a default factory → a factory of its dump.
+``benchmarks/recorder.py``'s traffic). The recorder asks this verdict about whatever its fast
+acceptor (:mod:`protocol.fast_accept`) refuses: it is the authority on validity, so it must be
+pydantic's exactly. :func:`verdict_validator` compiles, from the model's own pydantic-core
+schema, a validator that checks exactly the same field schemas (types, ranges,
+``allow_inf_nan``, ``extra="forbid"``, defaults, base64 bytes) but outputs plain dicts:
+``model`` → ``typed-dict``, ``model-field`` → ``typed-dict-field``, a model used as a default
+factory → a factory of its dump.
 
 It refuses what it cannot carry over faithfully: a model with validators, a custom
 ``__init__``, ``__post_init__``, computed fields or extras schemas, a root model. Such a model
