@@ -7,8 +7,10 @@
 
 Add fixtures here that more than one test module needs; keep module-specific ones local.
 
-Import path: pytest puts ``tests/`` on ``sys.path`` for this file (that is how test modules can
-``from support import ...``). With only ``tests/`` there, ``tests/agents/learner`` would make
+Import path: test modules import helpers by their path from the repository root
+(``from tests.support import ...``, ``tests.agents.robot.robot_harness``), as mypy resolves
+them (``explicit_package_bases``), so the root must be on ``sys.path``. pytest also puts
+``tests/`` there for this file; with only ``tests/`` there, ``tests/agents/learner`` would make
 ``agents.learner`` a namespace package and hide the real one (the editable install's finder
 comes after ``sys.path``), so the repository root goes on the path too, as
 ``python -m pytest`` (the CI's command) does anyway: a real package beats a namespace portion.
@@ -27,15 +29,14 @@ _ROOT = str(Path(__file__).resolve().parents[1])
 if _ROOT not in sys.path:
     sys.path.append(_ROOT)
 
-from support import (  # noqa: E402 - only once the root is on sys.path
+from protocol.transport import free_loopback_endpoint  # noqa: E402
+from tests.support import (  # noqa: E402 - only once the root is on sys.path
     Processes,
     kill_group,
     open_session,
     start_router,
     stop,
 )
-
-from protocol.transport import free_loopback_endpoint  # noqa: E402
 
 
 @pytest.fixture

@@ -1,7 +1,7 @@
 """Helpers for tests that run real processes over a real zenoh router on loopback.
 
 Plain functions (fixtures wrapping them live in ``tests/conftest.py``); import them as
-``from support import ...`` (pytest puts ``tests/`` on ``sys.path`` for the conftest). Every
+``from tests.support import ...`` (the repository root is on ``sys.path``). Every
 wait here waits for an event (a line on stdout, a liveliness token, a sample) with a deadline;
 nothing sleeps. Every process is started in its own session (``start_new_session=True``) so it
 can be signalled, and killed as a group, without touching the test runner.
@@ -23,7 +23,7 @@ from typing import IO, Any
 import zenoh
 
 from agents.lifetime import PARENT_ENV
-from protocol.transport import TransportConfig
+from protocol.transport import Handle, TransportConfig
 
 __all__ = [
     "EVENT_TIMEOUT_S",
@@ -124,7 +124,8 @@ def wait_for_token(session: zenoh.Session, key: str, timeout: float = EVENT_TIME
         if sample.kind == zenoh.SampleKind.PUT:
             seen.set()
 
-    sub = session.liveliness().declare_subscriber(key, on_sample, history=True)
+    # ``Handle``: zenoh's stubs leave ``undeclare`` unannotated; the protocol types the call.
+    sub: Handle = session.liveliness().declare_subscriber(key, on_sample, history=True)
     try:
         if not seen.wait(timeout):
             raise TimeoutError(f"no liveliness token {key} within {timeout} s")
@@ -144,7 +145,7 @@ def wait_for_sample(session: zenoh.Session, keyexpr: str, accept: Callable[[byte
             found.append(payload)
             done.set()
 
-    sub = session.declare_subscriber(keyexpr, on_sample)
+    sub: Handle = session.declare_subscriber(keyexpr, on_sample)  # typed undeclare, as above
     try:
         if not done.wait(timeout):
             raise TimeoutError(f"no accepted sample on {keyexpr} within {timeout} s")

@@ -13,7 +13,6 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import pytest
-from support import Collector
 
 from agents import vision
 from agents.runtime import AgentOptions
@@ -22,6 +21,7 @@ from protocol.bus import Bus
 from protocol.messages import CameraFrame, Goal, GoalPose, Heartbeat, Pose, Sense, WorldState
 from protocol.topics import CAMERA, GOAL, HEARTBEAT, SENSE, WORLD_STATE
 from protocol.transport import MemoryNetwork
+from tests.support import Collector
 from world.camera import CameraScene, encode_frame, render
 from world.scenario import Scenario, resolve
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import signal
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -28,6 +29,16 @@ def never_restart(tmp_path: Path) -> Supervisor:
     return Supervisor(replace(spec, agents=agents), tmp_path / "logs")
 
 
+def exited(sup: Supervisor, agent: str) -> Callable[[], bool]:
+    """A predicate for ``sup.until``: ``agent`` has exited."""
+    return lambda: sup.exit_codes()[agent] is not None
+
+
+def gone(sup: Supervisor, agent: str) -> Callable[[], bool]:
+    """A predicate for ``sup.until``: ``agent``'s liveliness token is gone."""
+    return lambda: not sup.alive(agent)
+
+
 @pytest.mark.parametrize("how", ["SIGTERM", "SIGKILL"])
 def test_each_agent_stops_and_its_token_goes(tmp_path: Path, how: str) -> None:
     async def body() -> None:
@@ -39,10 +50,10 @@ def test_each_agent_stops_and_its_token_goes(tmp_path: Path, how: str) -> None:
                 sup.signal(agent.id, signal.Signals[how])
                 if how == "SIGTERM":
                     async with asyncio.timeout(EXIT_WITHIN_S):
-                        await sup.until(lambda a=agent.id: sup.exit_codes()[a] is not None)
+                        await sup.until(exited(sup, agent.id))
                     assert sup.exit_codes()[agent.id] == 0, f"{agent.id} exit code"
                 async with asyncio.timeout(EVENT_TIMEOUT_S):
-                    await sup.until(lambda a=agent.id: not sup.alive(a))
+                    await sup.until(gone(sup, agent.id))
         finally:
             await sup.stop()
         if how == "SIGKILL":

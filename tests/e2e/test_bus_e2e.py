@@ -19,21 +19,18 @@ import time
 from collections.abc import Awaitable, Callable, Iterator
 from pathlib import Path
 from types import TracebackType
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import pytest
 import zenoh
-from support import EVENT_TIMEOUT_S, wait_for_sample
 
 from agents.process import KINDS
 from protocol.bus import Bus
 from protocol.codec import decode, encode
 from protocol.messages import Assignment, Begin, Command, Heartbeat, Ready
 from protocol.topics import BEGIN, COMMAND, HEARTBEAT, READY, alive_key
-from protocol.transport import TransportConfig, ZenohTransport
-
-if TYPE_CHECKING:
-    from conftest import Processes
+from protocol.transport import Handle, TransportConfig, ZenohTransport
+from tests.support import EVENT_TIMEOUT_S, Processes, wait_for_sample
 
 RUN = "bus-e2e"
 PROBES = "tests.e2e.probe_agents"
@@ -52,7 +49,9 @@ class TokenWatch:
         self.key = key
         self.events: list[bool] = []
         self._changed = threading.Condition()
-        self._sub = session.liveliness().declare_subscriber(key, self._on_sample, history=True)
+        # ``Handle``: zenoh's stubs leave ``undeclare`` unannotated; the protocol types the call.
+        self._sub: Handle = session.liveliness().declare_subscriber(
+            key, self._on_sample, history=True)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         with self._changed:
@@ -209,7 +208,7 @@ def test_invalid_payloads_are_counted_and_the_agent_goes_on(
 ) -> None:
     proc, _ = start(processes, watch, ECHO, "echo")
     begins: queue.Queue[Begin] = queue.Queue()
-    replies = zenoh_session.declare_subscriber(
+    replies: Handle = zenoh_session.declare_subscriber(  # typed undeclare, as in TokenWatch
         BEGIN.key(RUN), lambda s: begins.put(decode(Begin, s.payload.to_bytes())))
     publisher = zenoh_session.declare_publisher(
         COMMAND.key(RUN), congestion_control=zenoh.CongestionControl.BLOCK)
@@ -231,7 +230,7 @@ def test_invalid_payloads_are_counted_and_the_agent_goes_on(
         assert beat.info["invalid"] == len(INVALID_COMMANDS)
         assert proc.poll() is None
     finally:
-        publisher.undeclare()
+        publisher.undeclare()  # type: ignore[no-untyped-call]  # zenoh's stub: unannotated
         replies.undeclare()
     assert "dropped invalid payload" in processes.log("echo")
 

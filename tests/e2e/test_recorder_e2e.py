@@ -18,13 +18,13 @@ from pathlib import Path
 import pytest
 import zenoh
 from mcap.reader import make_reader
-from support import Processes, stop, wait_for_sample, wait_for_token
 
 from agents.inspect import inspect_file
 from protocol.codec import encode
 from protocol.log import RUN_METADATA, SUMMARY_METADATA, iter_messages
 from protocol.messages import CameraFrame, Drive, Header, Heartbeat, Message, Ready
 from protocol.topics import CAMERA, DRIVE, HEARTBEAT, READY, alive_key
+from tests.support import Processes, stop, wait_for_sample, wait_for_token
 
 RUN = "e2erec"
 UNKNOWN_KEY = f"boxpush/{RUN}/custom/probe"

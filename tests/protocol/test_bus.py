@@ -13,20 +13,22 @@ import math
 import threading
 import time
 from collections.abc import Callable, Coroutine
-from typing import Any, TypeVar
+from contextvars import Context
+from typing import Any, TypeVar, TypeVarTuple
 
 import pytest
-from support import Collector
 
 from protocol.bus import Bus, BusStatistics, TopicStatistics
 from protocol.codec import decode, encode
 from protocol.messages import Command, Drive, Header, Heartbeat, Ready
 from protocol.topics import COMMAND, DRIVE, HEARTBEAT, READY
 from protocol.transport import MemoryNetwork, MemoryTransport
+from tests.support import Collector
 
 RUN = "unit"
 DEADLINE_S = 10.0
 T = TypeVar("T")
+Ts = TypeVarTuple("Ts")
 
 
 def run(coro: Coroutine[Any, Any, T]) -> T:
@@ -132,7 +134,8 @@ def test_publish_refuses_the_wrong_model() -> None:
     async def body() -> None:
         _, alice, _ = pair()
         with pytest.raises(TypeError, match="carries Ready"):
-            alice.publish(READY, Command(term=1, round=0, assignments=[]))  # type: ignore[arg-type]
+            # Deliberately the wrong model (mypy cannot solve M for it): publish must refuse it.
+            alice.publish(READY, Command(term=1, round=0, assignments=[]))  # type: ignore[misc]
         assert alice.statistics().total().sent == 0
 
     run(body())
@@ -230,10 +233,11 @@ def test_a_burst_wakes_the_loop_once() -> None:
         wakes = 0
         original = loop.call_soon_threadsafe
 
-        def counting(callback: Callable[..., object], *args: Any) -> asyncio.Handle:
+        def counting(callback: Callable[[*Ts], object], *args: *Ts,
+                     context: Context | None = None) -> asyncio.Handle:
             nonlocal wakes
             wakes += 1
-            return original(callback, *args)
+            return original(callback, *args, context=context)
 
         loop.call_soon_threadsafe = counting  # type: ignore[method-assign]
         try:
@@ -499,7 +503,8 @@ def test_close_releases_the_transport() -> None:
         net = MemoryNetwork()
         bus = Bus(net.transport(), RUN, "alice")
         bus.subscribe(READY, Collector())
-        bus.watch_alive(Collector())
+        alive = Collector()
+        bus.watch_alive(lambda agent, up: alive((agent, up)))
         bus.declare_alive()
         bus.close()
         assert (net.subscribers, net.watchers, net.tokens) == ([], [], {})

@@ -49,7 +49,7 @@ def test_unknown_fields_are_rejected(name: str) -> None:
     with pytest.raises(DecodeError, match=r"header\.surprise: Extra inputs"):
         decode(model, json.dumps(nested).encode())
     with pytest.raises(ValidationError):
-        model(**data, surprise=1)
+        model(**data, surprise=1)  # type: ignore[call-arg]  # deliberate: extra="forbid"
 
 
 @pytest.mark.parametrize("name", sorted(m.MESSAGE_TYPES))
@@ -88,7 +88,7 @@ def test_decode_error_names_the_model(payload: bytes) -> None:
 def test_header_rejects_negative_counts_and_times() -> None:
     for bad in ({"seq": -1}, {"sim_time": -0.1}, {"wall_time": -1.0}):
         with pytest.raises(ValidationError):
-            m.Header(**bad)  # type: ignore[arg-type]
+            m.Header(**bad)
 
 
 def test_fixed_field_names_of_design() -> None:

@@ -75,6 +75,7 @@ def test_the_reward_is_the_one_the_leader_reports(seed: int) -> None:
     before = Pose(x=float(rng.uniform(0, 400)), y=100.0, theta=float(rng.uniform(-7, 7)))
     after = Pose(x=before.x + 5.0, y=110.0, theta=before.theta + float(rng.uniform(-2, 2)))
     leader = strategy.reward(before, after, goal, 36.0)
+    assert goal.theta is not None  # narrows GoalPose's optional theta, set above
     learner = ql.reward(strategy.goal_distance(before, goal), strategy.goal_distance(after, goal),
                         before.theta - goal.theta, after.theta - goal.theta, weight=36.0)
     assert learner == pytest.approx(leader)

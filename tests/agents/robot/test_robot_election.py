@@ -5,12 +5,11 @@ from __future__ import annotations
 
 import asyncio
 
-from robot_harness import BOX, Bench, FakeClock, until
-
 from agents.robot.election import Election
 from agents.robot.params import BehaviourParams
 from protocol import messages as m
 from protocol import topics as t
+from tests.agents.robot.robot_harness import BOX, Bench, FakeClock, until
 
 AT_BOX = {"x": 238.0, "y": 200.0}  # the +x face's standing point: touching the box
 

@@ -8,11 +8,11 @@ import asyncio
 from collections.abc import Awaitable, Callable
 
 import pytest
-from robot_harness import BOX, GOAL, Bench, FakeClock, advice, until
 
 from agents.robot.leader import Coordinator
 from protocol import messages as m
 from protocol import topics as t
+from tests.agents.robot.robot_harness import BOX, GOAL, Bench, FakeClock, advice, until
 
 TEAM = ["robot-1", "robot-2", "robot-3"]
 PLAN = [m.Assignment(robot="robot-1", beta=0.5, theta=0.0, force=3000.0),

@@ -7,10 +7,9 @@ import asyncio
 import math
 from collections.abc import Awaitable, Callable
 
-from robot_harness import BOX, Bench, speed, until
-
 from protocol import messages as m
 from protocol import topics as t
+from tests.agents.robot.robot_harness import BOX, Bench, speed, until
 
 MINE = m.Assignment(robot="robot-2", beta=0.5, theta=0.1, force=2500.0)
 OTHER = m.Assignment(robot="robot-1", beta=0.0, theta=math.pi)

@@ -9,8 +9,6 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from robot_harness import RUN, FakeClock
-
 from agents.robot import RobotAgent
 from agents.runtime import AgentOptions
 from agents.world_messages import sense_message, to_command
@@ -18,6 +16,7 @@ from protocol import messages as m
 from protocol import topics as t
 from protocol.bus import Bus
 from protocol.transport import MemoryNetwork
+from tests.agents.robot.robot_harness import RUN, FakeClock
 from world.physics import World
 from world.scenario import load_scenario, resolve
 

@@ -9,11 +9,11 @@ import math
 
 import numpy as np
 import pytest
-from robot_harness import Bench, speed
 
 from agents.robot.params import BehaviourParams, RobotParams
 from agents.robot.wander import WALL_AWAY, Wander
 from protocol import messages as m
+from tests.agents.robot.robot_harness import Bench, speed
 
 
 def sense(**fields: object) -> m.Sense:
