@@ -14,14 +14,18 @@ one-sided rule node by node, from the model's pydantic-core schema:
 
 * ``str``, ``bool``: msgspec takes only JSON strings and booleans; pydantic's lax mode takes those
   and more (numbers for strings are refused by both; ``"true"`` for a bool by msgspec only).
-* ``int``: a JSON integer within 64 bits, the same bounds; pydantic also takes ``1.0`` and
-  ``"1"``, msgspec refuses them.
-* ``float``: a JSON number, the same bounds; with ``allow_inf_nan=False`` also bounded by the
-  largest finite float (msgspec refuses ``1e999`` and JSON's ``NaN``/``Infinity`` extensions
-  anyway).
+* ``int``: a JSON integer, the same bounds; pydantic also takes ``1.0`` and ``"1"``, msgspec
+  refuses them.
+* ``float``: a JSON number with a fraction or an exponent, the same bounds; a JSON integer only
+  within ±2**53, where it is exactly a float (pydantic rounds larger integers to the float one
+  below the nearest now and then: ``2**128 + 2**75 + 2``), bounds rounded inwards to integers.
+  With ``allow_inf_nan=False`` the open sides are closed at the largest finite float, a second
+  guard: msgspec already refuses ``1e999`` and JSON's ``NaN``/``Infinity`` extensions.
 * ``literal`` of strings, ``nullable``, ``list``, ``dict`` with string keys, ``union`` (msgspec
   picks a member by JSON type; pydantic accepts when any member does), ``default`` (a field may
-  be missing), model fields with ``extra="forbid"`` → ``forbid_unknown_fields``.
+  be missing; a model as its default must be the field's own model, whose defaults are compiled
+  too), models with ``extra="forbid"`` → ``forbid_unknown_fields``. Only those: msgspec skips
+  an unknown field's value unparsed, where pydantic would still refuse invalid JSON in it.
 * anything else raises :class:`UnsupportedModel`, and the recorder judges that model with the
   exact verdict alone: validators, aliases, constraints the list above does not name, config
   keys it does not know, and ``bytes`` (msgspec reads only standard padded base64; pydantic
@@ -33,6 +37,7 @@ model plus JSON-level edge cases (surrogates, invalid UTF-8, duplicate keys, num
 
 from __future__ import annotations
 
+import math
 import sys
 from collections.abc import Callable
 from typing import Annotated, Any, Literal, Union
@@ -45,6 +50,7 @@ from protocol.verdict import UnsupportedModel
 __all__ = ["fast_acceptor"]
 
 _FINITE_MAX = sys.float_info.max
+_EXACT_INTEGER = 2**53  # every integer up to here in magnitude is exactly a float
 #: Keys that only describe a node (titles, JSON-schema hints) and change no verdict.
 _DESCRIPTIVE = frozenset({"type", "metadata", "ref", "serialization"})
 #: Model config keys that leave validation of JSON as the compiler assumes it.
@@ -59,10 +65,12 @@ def fast_acceptor(model: type[BaseModel]) -> msgspec.json.Decoder[Any]:
     conservatively (see the module docstring); the caller then judges with pydantic alone.
     """
     compiler = _Compiler(model.__name__)
-    target = compiler.type_of(dict(model.__pydantic_core_schema__), {})
     try:
-        return msgspec.json.Decoder(target)
-    except TypeError as exc:  # msgspec cannot decode this type combination (some unions)
+        return msgspec.json.Decoder(compiler.type_of(dict(model.__pydantic_core_schema__), {}))
+    except UnsupportedModel:
+        raise
+    except (TypeError, ValueError, OverflowError) as exc:
+        # msgspec cannot hold it: bounds beyond 64 bits, infinite or not numbers; some unions.
         raise UnsupportedModel(f"{model.__name__}: msgspec cannot decode it: {exc}") from exc
 
 
@@ -74,6 +82,7 @@ class _Compiler:
         self.definitions: dict[str, dict[str, Any]] = {}
         self.compiled: dict[str, Any] = {}
         self.building: set[str] = set()
+        self.origins: dict[Any, type] = {}  # Struct → the pydantic model it was compiled from
 
     def refuse(self, what: str) -> UnsupportedModel:
         return UnsupportedModel(f"{self.where}: {what} has no conservative fast acceptor")
@@ -108,14 +117,21 @@ class _Compiler:
 
     def _float(self, node: dict[str, Any], config: dict[str, Any]) -> Any:
         self.only(node, "ge", "gt", "le", "lt", "allow_inf_nan")
-        bounds = {key: node[key] for key in ("ge", "gt", "le", "lt") if key in node}
+        bounds: dict[str, Any] = {key: node[key] for key in ("ge", "gt", "le", "lt")
+                                  if key in node}
         if not node.get("allow_inf_nan", config.get("allow_inf_nan", True)):
             # Finite only: close whichever side is open at the largest finite float.
             if "ge" not in bounds and "gt" not in bounds:
                 bounds["ge"] = -_FINITE_MAX
             if "le" not in bounds and "lt" not in bounds:
                 bounds["le"] = _FINITE_MAX
-        return Annotated[float, msgspec.Meta(**bounds)] if bounds else float
+        number = Annotated[float, msgspec.Meta(**bounds)] if bounds else float
+        # msgspec reads a JSON integer into a float field too, rounding it correctly; pydantic
+        # does not always (see the module docstring). So integers go to an int member bounded
+        # to ±2**53, where both convert exactly; a JSON integer never reaches the float member.
+        # (When no integer is in range, the int member is empty: it refuses every one.)
+        low, high = _integer_range(bounds)
+        return Union[Annotated[int, msgspec.Meta(ge=low, le=high)], number]  # noqa: UP007
 
     def _literal(self, node: dict[str, Any], config: dict[str, Any]) -> Any:
         self.only(node, "expected")
@@ -180,10 +196,14 @@ class _Compiler:
                 or fields_node.get("computed_fields")):
             raise self.refuse(f"model {name} (validators, custom init or config)")
         self.only(fields_node, "fields", "model_name", "computed_fields")
+        if model_config.get("extra_fields_behavior", "ignore") != "forbid":
+            raise self.refuse(f"model {name} without extra='forbid' (msgspec skips unknown "
+                              "fields unparsed)")
         fields = [self._field(field_name, field, model_config)
                   for field_name, field in fields_node["fields"].items()]
-        forbid = model_config.get("extra_fields_behavior", "ignore") == "forbid"
-        return msgspec.defstruct(name, fields, kw_only=True, forbid_unknown_fields=forbid)
+        struct = msgspec.defstruct(name, fields, kw_only=True, forbid_unknown_fields=True)
+        self.origins[struct] = node["cls"]
+        return struct
 
     def _field(self, name: str, field: dict[str, Any], config: dict[str, Any]) -> tuple[Any, ...]:
         self.only(field, "schema", "serialization_alias", "serialization_exclude", "frozen")
@@ -198,13 +218,30 @@ class _Compiler:
             return (name, target, _default_value(schema["default"], name, self))
         factory = schema["default_factory"]
         if isinstance(factory, type) and issubclass(factory, BaseModel):
-            # The default model, as its Struct: what the model's dump decodes to.
-            dump = factory().model_dump_json()
-            return (name, target, msgspec.field(
-                default_factory=lambda: msgspec.json.decode(dump, type=target)))
+            # Only the field's own model (not a subclass with other defaults): its Struct, built
+            # from its compiled defaults, is then what the factory builds.
+            if self.origins.get(target) is not factory:
+                raise self.refuse(f"field {name}'s default factory {factory.__name__}")
+            return (name, target, msgspec.field(default_factory=target))
         if factory in (list, dict):
             return (name, target, msgspec.field(default_factory=factory))
         raise self.refuse(f"field {name}'s default factory {factory!r}")
+
+
+def _integer_range(bounds: dict[str, Any]) -> tuple[int, int]:
+    """The integers a float field's ``bounds`` admit, within ±2**53 (exact as floats), as
+    inclusive (low, high); empty when low > high."""
+    low, high = -_EXACT_INTEGER, _EXACT_INTEGER
+    if "ge" in bounds:
+        low = max(low, math.ceil(bounds["ge"]))
+    if "gt" in bounds:
+        low = max(low, math.floor(bounds["gt"]) + 1)
+    if "le" in bounds:
+        high = min(high, math.floor(bounds["le"]))
+    if "lt" in bounds:
+        high = min(high, math.ceil(bounds["lt"]) - 1)
+    # An empty range stays empty, within what msgspec's bounds can hold (64 bits).
+    return (low, high) if low <= high else (1, 0)
 
 
 def _default_value(value: object, name: str, compiler: _Compiler) -> object:

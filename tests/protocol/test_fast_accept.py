@@ -9,13 +9,21 @@ most valid mutations, or the recorder would pay for it and gain nothing.
 
 from __future__ import annotations
 
+import math
 import random
 from collections.abc import Iterator
 from typing import Any
 
 import msgspec
 import pytest
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_serializer,
+    field_validator,
+)
 
 from protocol import messages as m
 from protocol.codec import encode
@@ -84,10 +92,11 @@ def test_a_missing_header_decodes_as_the_models_default_header() -> None:
 
 def test_finite_floats_are_bounded_and_open_floats_are_not() -> None:
     class Open(BaseModel):
+        model_config = ConfigDict(extra="forbid")
         x: float
 
     class Closed(BaseModel):
-        model_config = ConfigDict(allow_inf_nan=False)
+        model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
         x: float
         y: float = Field(default=0.0, ge=0.0)
 
@@ -98,8 +107,48 @@ def test_finite_floats_are_bounded_and_open_floats_are_not() -> None:
         fast_acceptor(Closed).decode(b'{"x": 1, "y": -0.5}')
 
 
+def test_integers_for_floats_only_where_they_are_exact() -> None:
+    class Bounded(BaseModel):
+        model_config = ConfigDict(extra="forbid")
+        x: float = Field(ge=2.0**128 + 2.0**76)
+        y: float = Field(default=0.5, gt=0.0, lt=1.0)
+
+    decoder = fast_acceptor(Bounded)
+    # pydantic rounds this integer below the bound, msgspec (correctly) onto it: refused fast.
+    on_the_bound = b'{"x": 340282366920938501242306470388929921026}'
+    with pytest.raises(ValidationError):
+        Bounded.model_validate_json(on_the_bound)
+    with pytest.raises(msgspec.ValidationError):
+        decoder.decode(on_the_bound)
+    assert decoder.decode(b'{"x": 1e39, "y": 0.25}').y == 0.25
+    with pytest.raises(msgspec.ValidationError):  # no integer lies in (0, 1)
+        decoder.decode(b'{"x": 1e39, "y": 0}')
+    assert fast_acceptor(m.Drive).decode(encode(m.Drive(robot="r", tick=1, vx=2, vy=0)))
+
+
+def test_a_default_model_is_built_from_its_compiled_defaults() -> None:
+    class Stamp(BaseModel):
+        model_config = ConfigDict(extra="forbid")
+        seq: int = 0
+        wall_time: float = 0.0
+
+        @field_serializer("wall_time")
+        def shifted(self, value: float) -> float:
+            return value + 1.0  # a serializer must not leak into the default
+
+    class Note(BaseModel):
+        model_config = ConfigDict(extra="forbid")
+        header: Stamp = Field(default_factory=Stamp)
+
+    judged = fast_acceptor(Note).decode(b"{}")
+    built = Note.model_validate_json(b"{}")
+    assert (judged.header.seq, judged.header.wall_time) == (built.header.seq,
+                                                            built.header.wall_time)
+
+
 def test_models_it_cannot_carry_over_are_refused_by_name() -> None:
     class Checked(BaseModel):
+        model_config = ConfigDict(extra="forbid")
         x: int
 
         @field_validator("x")
@@ -108,11 +157,35 @@ def test_models_it_cannot_carry_over_are_refused_by_name() -> None:
             return value
 
     class Sized(BaseModel):
+        model_config = ConfigDict(extra="forbid")
         name: str = Field(max_length=3)
 
     class Aliased(BaseModel):
+        model_config = ConfigDict(extra="forbid")
         name: str = Field(validation_alias="n")
 
-    for model in (Checked, Sized, Aliased, m.CameraFrame):
+    class Loose(BaseModel):  # extra="ignore": msgspec would skip an unknown value unparsed
+        x: int = 0
+
+    class Huge(BaseModel):
+        model_config = ConfigDict(extra="forbid")
+        x: int = Field(le=2**70)
+
+    class Unbounded(BaseModel):
+        model_config = ConfigDict(extra="forbid")
+        x: float = Field(ge=-math.inf)
+
+    class Counter(BaseModel):
+        model_config = ConfigDict(extra="forbid")
+        seq: int = 0
+
+    class Counting(Counter):
+        seq: int = 1
+
+    class Defaulted(BaseModel):
+        model_config = ConfigDict(extra="forbid")
+        header: Counter = Field(default_factory=Counting)
+
+    for model in (Checked, Sized, Aliased, Loose, Huge, Unbounded, Defaulted, m.CameraFrame):
         with pytest.raises(UnsupportedModel, match=model.__name__):
             fast_acceptor(model)
