@@ -163,38 +163,35 @@ class TrafficWriter:
             if channel is None:
                 self._overflow += 1
                 continue
-            fast = channel.fast
-            if fast is not None:
-                try:
-                    header = fast(payload).header
+            header = None
+            if channel.fast is not None:
+                # A refusal proves nothing: the exact verdict below decides. (try, not
+                # contextlib.suppress: no context manager per message on the hot path.)
+                try:  # noqa: SIM105
+                    header = channel.fast(payload).header
                 except Exception:
                     pass
-                else:
-                    channel.valid += 1
-                    valid += 1
-                    wall = header.wall_time
-                    # log_format.wall_time_ns's rule, inlined: this line runs for every message.
-                    publish = int(wall * 1e9) if 0.0 < wall < _MAX_WALL_S else log_time
-                    add(channel.id, log_time, publish, header.seq, payload)
+            if header is not None:
+                sequence, wall = header.seq, header.wall_time
+            else:
+                validator = channel.validator
+                if validator is None:
+                    valid += self._write_schemaless(channel, payload, log_time)
                     continue
-            validator = channel.validator
-            if validator is None:
-                valid += self._write_schemaless(channel, payload, log_time)
-                continue
-            try:
-                msg = validator.validate_json(payload)
-            except ValidationError:
-                self._write_invalid(channel, payload, log_time)
-                continue
+                try:
+                    msg = validator.validate_json(payload)
+                except ValidationError:
+                    self._write_invalid(channel, payload, log_time)
+                    continue
+                if channel.camera:
+                    valid += self._write_camera(channel, msg, payload, log_time)
+                    continue
+                sequence, wall = msg["header"]["seq"], msg["header"]["wall_time"]
             channel.valid += 1
             valid += 1
-            if channel.camera:
-                self._write_camera(channel, msg, payload, log_time)
-                continue
-            header = msg["header"]
-            wall = header["wall_time"]
+            # log_format.wall_time_ns's rule, inlined: this line runs for every message.
             publish = int(wall * 1e9) if 0.0 < wall < _MAX_WALL_S else log_time
-            add(channel.id, log_time, publish, header["seq"], payload)
+            add(channel.id, log_time, publish, sequence, payload)
         return valid
 
     # --- the slow paths --------------------------------------------------------------------
@@ -216,7 +213,8 @@ class TrafficWriter:
         return True
 
     def _write_camera(self, channel: _Channel, frame: CameraFrame, payload: bytes,
-                      log_time: int) -> None:
+                      log_time: int) -> bool:
+        channel.valid += 1
         publish = wall_time_ns(frame.header.wall_time, log_time)
         self._add(channel.id, log_time, publish, frame.header.seq, payload)
         name, schema = image_schema(frame)
@@ -229,6 +227,7 @@ class TrafficWriter:
                 CAMERA_TOPIC, MESSAGE_ENCODING, schema_id, {DERIVED_FROM: channel.key})
         self._add(image_channel, log_time, publish, frame.header.seq,
                   image_message(frame, publish, payload))
+        return True
 
     def _open(self, key: str) -> _Channel | None:
         """Register the channel of a key seen for the first time (None when over the cap)."""
