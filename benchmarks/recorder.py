@@ -157,7 +157,7 @@ _verdict_validator = functools.cache(verdict_validator)  # built once per model,
 
 
 @functools.cache
-def _fast_decode(model: type[m.Message]) -> Callable[[bytes], object]:
+def _fast_judge(model: type[m.Message]) -> Callable[[bytes], object]:
     """The model's fast acceptor, or (a camera frame) the model's own validation."""
     try:
         return fast_acceptor(model).decode
@@ -168,7 +168,7 @@ def _fast_decode(model: type[m.Message]) -> Callable[[bytes], object]:
 def fast_alone(payloads: Traffic, path: Path) -> None:
     """(f) the recorder's judgement of every payload on its fast path, nothing written."""
     for _key, payload, model in payloads:
-        _fast_decode(model)(payload)
+        _fast_judge(model)(payload)
 
 
 def verdict_alone(payloads: Traffic, path: Path) -> None:

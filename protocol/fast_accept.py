@@ -215,7 +215,7 @@ class _Compiler:
         if schema.get("default_factory_takes_data"):
             raise self.refuse(f"field {name}'s default factory that reads the data")
         if "default_factory" not in schema:
-            return (name, target, _default_value(schema["default"], name, self))
+            return (name, target, self._plain_default(schema["default"], name))
         factory = schema["default_factory"]
         if isinstance(factory, type) and issubclass(factory, BaseModel):
             # Only the field's own model (not a subclass with other defaults): its Struct, built
@@ -226,6 +226,12 @@ class _Compiler:
         if factory in (list, dict):
             return (name, target, msgspec.field(default_factory=factory))
         raise self.refuse(f"field {name}'s default factory {factory!r}")
+
+    def _plain_default(self, value: object, name: str) -> object:
+        """A default msgspec can hold as it is: a scalar, None, or an empty container."""
+        if value is None or type(value) in (str, int, float, bool) or value in ([], {}):
+            return value
+        raise self.refuse(f"field {name}'s default {value!r}")
 
 
 def _integer_range(bounds: dict[str, Any]) -> tuple[int, int]:
@@ -242,10 +248,3 @@ def _integer_range(bounds: dict[str, Any]) -> tuple[int, int]:
         high = min(high, math.ceil(bounds["lt"]) - 1)
     # An empty range stays empty, within what msgspec's bounds can hold (64 bits).
     return (low, high) if low <= high else (1, 0)
-
-
-def _default_value(value: object, name: str, compiler: _Compiler) -> object:
-    """A plain default msgspec can hold as it is: a scalar, None, or an empty container."""
-    if value is None or type(value) in (str, int, float, bool) or value in ([], {}):
-        return value
-    raise compiler.refuse(f"field {name}'s default {value!r}")

@@ -92,10 +92,8 @@ def edge_documents(payload: bytes) -> Iterator[bytes]:
         yield (text[:-1] + ", " + item + "}").encode()
         yield ("{" + json.dumps(key) + ": [[]], " + text[1:]).encode()
         yield (text[:-1] + ", " + json.dumps(key) + ": [[]]}").encode()
+    # Invalid UTF-8 inside the first string value (payloads are compact JSON: ``"key":"value"``).
+    at = payload.find(b'":"') + 3
+    assert at > 2, "a payload with a string value"
     for bad in (b"\xff", b"\xc0\xaf", b"\xed\xa0\x80", b"\xf4\x90\x80\x80", b"\xe2\x82"):
-        # Invalid UTF-8 inside the first string value of the document.
-        at = payload.find(b'":"')
-        if at < 0:
-            at = payload.find(b'": "') + 1
-        if at > 0:
-            yield payload[:at + 3] + bad + payload[at + 3:]
+        yield payload[:at] + bad + payload[at:]

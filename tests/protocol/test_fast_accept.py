@@ -90,7 +90,9 @@ def test_a_missing_header_decodes_as_the_models_default_header() -> None:
         built.header.sender, built.header.seq, built.header.wall_time)
 
 
-def test_finite_floats_are_bounded_and_open_floats_are_not() -> None:
+def test_float_fields_keep_their_bounds_and_take_every_finite_value() -> None:
+    # (Whether the open sides are closed at the largest float cannot be seen from JSON:
+    # msgspec refuses 1e999 and NaN tokens anyway. This holds the bounds that can.)
     class Open(BaseModel):
         model_config = ConfigDict(extra="forbid")
         x: float
