@@ -10,10 +10,14 @@ heartbeat) and never delivered. The rules, in the order they are checked:
 2. **Numbers**: every number in the body within :data:`HUGE` (a pose a million units away or a
    force of 10¹² is a bug, not a push).
 3. **Sim time**: it comes from the world, so nobody's clock may run ahead of the newest admitted
-   one by more than :data:`MAX_STEP` plus :data:`MAX_RATE` times the wall time between the two
-   (the senders' ``wall_time``: what matters is when they were sent, not when a busy receiver
-   got to them); a ``wall_time`` may not lie in the future; on one of the world's keys the sim
-   clock never goes back (a lower ``seq`` means the world restarted: its clock starts over).
+   one by more than :data:`MAX_STEP` plus :data:`MAX_RATE` times the wall time between the two.
+   That wall time is the larger of the senders' (``wall_time``: what matters is when they were
+   sent, not when a busy receiver got to them) and the receiver's own (a sender's clock may be
+   off; the receiver's cannot be forged); a ``wall_time`` more than :data:`FUTURE_SLACK` ahead
+   is refused, and one merely ahead is remembered as the receiver's now, so that a liar's
+   future clock cannot widen the window for the liars after it, nor narrow it for the honest
+   senders. On one of the world's keys the sim clock never goes back (a lower ``seq`` means the
+   world restarted: its clock starts over).
    Others merely repeat the world's time (vision stamps the frame it fused, which may be older
    than the one before), so only their leaps are refused.
 4. **Terms and rounds**: a term older than the newest admitted is stale; a term may not skip
@@ -67,7 +71,8 @@ _ROUNDED = (m.Ready, m.Begin, m.Blocked)
 class _KeyClock:
     seq: int
     sim: float
-    wall: float
+    wall: float  #: the sender's wall clock, never later than the receiver's ``seen``
+    seen: float  #: the receiver's wall clock when it was admitted
 
 
 class Guard:
@@ -95,16 +100,18 @@ class Guard:
 
     def _clock_problem(self, key: str, msg: m.Message) -> str | None:
         sim, seq, wall = msg.header.sim_time, msg.header.seq, msg.header.wall_time
-        if wall > self._clock() + FUTURE_SLACK:
+        now = self._clock()
+        if wall > now + FUTURE_SLACK:
             return f"wall time {wall:.0f} lies in the future"
+        wall = min(wall, now)
         last = self._keys.get(key)
         if last is not None and seq > last.seq:
             if sim < last.sim - BACK_SLACK and msg.header.sender in WORLD_SENDERS:
                 return f"sim time went back from {last.sim:g} to {sim:g} s"
-            if _leaps(last, sim, wall):
+            if _leaps(last, sim, wall, now):
                 return f"sim time leaps from {last.sim:g} to {sim:g} s"
         high = self._high
-        if high is not None and _leaps(high, sim, wall):
+        if high is not None and _leaps(high, sim, wall, now):
             return f"sim time {sim:g} s leaps ahead of the newest {high.sim:g} s"
         if high is None and sim > HUGE:
             return f"sim time {sim:g} s is absurd"
@@ -128,8 +135,9 @@ class Guard:
         return None
 
     def _admit(self, key: str, msg: m.Message) -> None:
-        header = msg.header
-        self._keys[key] = now = _KeyClock(header.seq, header.sim_time, header.wall_time)
+        header, seen = msg.header, self._clock()
+        self._keys[key] = now = _KeyClock(header.seq, header.sim_time,
+                                          min(header.wall_time, seen), seen)
         if self._high is None or header.sim_time > self._high.sim:
             self._high = now
         if isinstance(msg, _TERMED):
@@ -141,9 +149,11 @@ class Guard:
             self._round = max(self._round, msg.round)
 
 
-def _leaps(since: _KeyClock, sim: float, wall: float) -> bool:
-    """True when ``sim`` is further ahead of ``since`` than the world could have run."""
-    return sim > since.sim + MAX_STEP + MAX_RATE * max(0.0, wall - since.wall)
+def _leaps(since: _KeyClock, sim: float, wall: float, now: float) -> bool:
+    """True when ``sim`` is further ahead of ``since`` than the world could have run in the
+    wall time between them (the sender's or the receiver's, whichever is longer)."""
+    elapsed = max(wall - since.wall, now - since.seen, 0.0)
+    return sim > since.sim + MAX_STEP + MAX_RATE * elapsed
 
 
 def _huge(msg: m.Message) -> str | None:

@@ -84,7 +84,7 @@ class LogStatistics:
 class _Channel:
     """A recorded key: its MCAP channel, its judge, its counts (mutable, hot)."""
 
-    __slots__ = ("camera", "id", "invalid", "key", "last_error", "model", "valid", "validate")
+    __slots__ = ("camera", "id", "invalid", "key", "last_invalid", "model", "valid", "validate")
 
     def __init__(self, key: str, channel_id: int, model: type[Message] | None) -> None:
         self.key = key
@@ -94,10 +94,15 @@ class _Channel:
         self.validate: Callable[[bytes], Message] | None = (
             None if model is None else model.model_validate_json)
         self.valid = self.invalid = 0
-        self.last_error: str | None = None
+        #: The latest invalid payload: why it is invalid is worked out only when asked (the
+        #: message of a validation error costs more than the validation, and a flood of
+        #: garbage must not slow the recorder down).
+        self.last_invalid: bytes | None = None
 
     def counts(self) -> ChannelCounts:
-        return ChannelCounts(self.valid, self.invalid, self.last_error)
+        error = None if self.last_invalid is None else (
+            payload_problem(self.model, self.last_invalid) or "invalid")
+        return ChannelCounts(self.valid, self.invalid, error)
 
 
 class TrafficWriter:
@@ -167,7 +172,7 @@ class TrafficWriter:
 
     def _write_invalid(self, channel: _Channel, payload: bytes, log_time: int) -> bool:
         channel.invalid += 1
-        channel.last_error = payload_problem(channel.model, payload)
+        channel.last_invalid = payload
         sequence, publish = salvage_stamp(payload, log_time)
         self._mcap.add_message(channel.id, log_time, publish, sequence, payload)
         return False

@@ -1,10 +1,14 @@
 """Bad payloads for every topic of a run, as a plain zenoh client would publish them.
 
-Seven kinds, cycled: malformed bytes, truncated JSON, another model's message (wrong types), and
+Eight kinds, cycled: malformed bytes, truncated JSON, another model's message (wrong types), and
 schema-valid messages that lie: a spoofed sender, an absurd sim clock, huge numbers (a term of
-10⁷, poses a billion units away), a wall clock a week ahead. None is a perfect impersonation (the
-real sender's name, a current term and a plausible clock): that no receiver can tell from the
-real thing, so every payload here must be refused or fail validation, and be counted.
+10⁷, poses a billion units away), a wall clock a week ahead, and a stale term (term 0, older than
+every term: the schema refuses it, so it is counted invalid; a term older than the current one
+but valid is the guard's to refuse, tested in tests/protocol/bus/test_guard.py). On topics
+without a term, and on ``Experience`` (never refused as stale), "stale" is a spoofed sender.
+None is a perfect impersonation (the real sender's name, a current term and a plausible clock):
+that no receiver can tell from the real thing, so every payload here must be refused or fail
+validation, and be counted.
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ __all__ = ["KINDS", "hostile_payloads", "keys_of"]
 
 ROBOTS = ("robot-1", "robot-2", "robot-3")
 AGENTS = ("world", "vision", "learner", "recorder", *ROBOTS)
-KINDS = ("bytes", "json", "wrong-type", "spoofed", "clock", "huge", "future")
+KINDS = ("bytes", "json", "wrong-type", "spoofed", "clock", "huge", "future", "stale")
 _OWNER = {"world/truth": "world", "world/camera": "world", "robot/{id}/sense": "world",
           "world/goal": "world", "vision/state": "vision", "learner/advice": "learner",
           "learner/knowledge": "learner"}
@@ -73,7 +77,9 @@ def _payload(kind: str, topic: t.Topic[Any], key_id: str | None, n: int) -> byte
     if kind == "wrong-type":
         other = EXAMPLES["Sense" if topic.model is not m.Sense else "Drive"]
         return _with(other, sender=owner, seq=n)
-    if kind == "spoofed":
+    if kind == "stale" and "term" in type(example).model_fields and topic is not t.EXPERIENCE:
+        return _with(example.model_copy(update={"term": 0}), sender=owner, seq=n)
+    if kind in ("spoofed", "stale"):
         return _with(example, sender="mallory", seq=n)
     if kind == "clock":
         return _with(example, sender=owner, seq=n, sim_time=1.0e9 + n)

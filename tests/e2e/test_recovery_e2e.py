@@ -53,11 +53,7 @@ def delivered(code: int, summary: dict[str, Any], out: Path) -> dict[str, Any]:
 
 @pytest.mark.parametrize(("agent", "fault", "seed"), [
     ("leader", "kill", 1), ("leader", "stop", 2), ("follower", "kill", 3),
-    # Known open bug (issue #11 stays open for it): in about half the runs the log shows the
-    # round's Begin before the frozen follower's Ready; not yet found whether the leader or the
-    # recorder's arrival order is at fault. Not strict, so a pass is reported as XPASS.
-    pytest.param("follower", "stop", 4, marks=pytest.mark.xfail(
-        strict=False, reason="Begin logged before a frozen follower's Ready (open bug, #11)")),
+    ("follower", "stop", 4),
     ("learner", "kill", 5), ("learner", "stop", 6),
     ("vision", "kill", 7), ("vision", "stop", 8),
 ])

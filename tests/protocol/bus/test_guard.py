@@ -10,7 +10,7 @@ import pytest
 from protocol import messages as m
 from protocol import topics as t
 from protocol.bus.bus import Bus
-from protocol.bus.guard import HUGE, MAX_STEP, TERM_JUMP, Guard
+from protocol.bus.guard import HUGE, MAX_RATE, MAX_STEP, TERM_JUMP, Guard
 from protocol.bus.transport import MemoryNetwork
 
 TEAM = ("robot-1", "robot-2", "robot-3")
@@ -122,6 +122,36 @@ def test_a_clock_in_the_future_is_refused() -> None:
                                                    "robot-1", wall=NOW + 3600.0 * 24))
     assert problem is not None and "future" in problem
 
+
+
+def test_a_clock_ahead_of_the_receivers_cannot_narrow_the_window_of_honest_senders() -> None:
+    """A liar's wall clock 50 s ahead (inside the slack) is admitted as the receiver's now: the
+    honest world, 2 s of wall time later and 2 s x MAX_RATE further in sim time, still passes
+    (before, the liar's future clock made that look like a leap for the next 50 s)."""
+    clock = Clock()
+    guard = Guard(TEAM, clock=clock)
+    truth = m.GroundTruth(tick=1, box=POSE, robots=[], goal=m.GoalPose(x=1, y=1))
+    assert refuse(guard, t.GROUND_TRUTH, stamped(truth, "world", seq=1, sim=10.0)) is None
+    liar = stamped(m.Ready(term=1, round=1, robot="robot-1"), "robot-1", sim=10.0 + MAX_STEP,
+                   wall=NOW + 50.0)
+    assert refuse(guard, t.READY, liar) is None
+    clock.now += 2.0
+    later = 10.0 + MAX_STEP + 2.0 * MAX_RATE
+    assert refuse(guard, t.GROUND_TRUTH, stamped(truth, "world", seq=2, sim=later,
+                                                 wall=clock.now)) is None
+
+
+def test_a_receiver_that_was_busy_still_allows_the_time_that_passed_for_it() -> None:
+    """A sender whose clock stands still (or runs slow) is judged by the receiver's clock too."""
+    clock = Clock()
+    guard = Guard(TEAM, clock=clock)
+    truth = m.GroundTruth(tick=1, box=POSE, robots=[], goal=m.GoalPose(x=1, y=1))
+    assert refuse(guard, t.GROUND_TRUTH, stamped(truth, "world", seq=1, sim=10.0)) is None
+    clock.now += 1.0
+    assert refuse(guard, t.GROUND_TRUTH, stamped(truth, "world", seq=2, sim=10.0 + MAX_RATE,
+                                                 wall=NOW)) is None
+    assert refuse(guard, t.GROUND_TRUTH, stamped(truth, "world", seq=3, sim=1.0e5,
+                                                 wall=NOW)) is not None
 
 def test_terms_are_fenced_and_have_one_leader() -> None:
     guard = make()
