@@ -39,6 +39,7 @@ from agents.runtime.agent import (
 )
 from agents.runtime.lifetime import die_with_parent
 from agents.runtime.process import build_parser, load_agent_class, options_from_args
+from protocol.bus.local import LocalHub
 from protocol.bus.shared import TransportView
 from protocol.bus.transport import TransportConfig
 
@@ -90,7 +91,8 @@ async def _serve(agents: list[Agent], config: TransportConfig) -> int:
     try:
         transport = await open_transport(config)
         loop = asyncio.get_running_loop()
-        members = [asyncio.create_task(live(a, loop.create_future(), TransportView(transport)),
+        hub = LocalHub()  # the members hear each other through it, not through zenoh's thread
+        members = [asyncio.create_task(live(a, loop.create_future(), TransportView(transport, hub)),
                                        name=f"agent:{a.id}") for a in agents]
         return await _until_done_or_failed(members)
     except asyncio.CancelledError:

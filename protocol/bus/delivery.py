@@ -71,7 +71,12 @@ class Inbox(Generic[V]):
             self._wake_pending = True
         # The loop may close while zenoh is still delivering: that is shutdown, not an error.
         with contextlib.suppress(RuntimeError):
-            self._loop.call_soon_threadsafe(self._wake)
+            # A put on the loop's own thread (a container's LocalHub) needs no thread-safe
+            # wake-up, which writes to the loop's self-pipe and wakes it from select.
+            if asyncio._get_running_loop() is self._loop:
+                self._loop.call_soon(self._wake)
+            else:
+                self._loop.call_soon_threadsafe(self._wake)
 
     def _wake(self) -> None:
         with self._lock:

@@ -6,8 +6,10 @@ agent stops; a :class:`TransportView` makes that close undeclare only what *this
 (its subscriptions, its liveliness token), so the other agents keep the session. The session
 itself is closed once, by whoever opened it, after every agent has stopped.
 
-Zenoh delivers a session's own publications to its own matching subscribers, so agents in one
-process still hear each other, and their traffic still reaches every other process.
+Agents in one process still hear each other, and their traffic still reaches every other
+process. Given a :class:`~protocol.bus.local.LocalHub` (the container's), the views deliver to
+each other through it, on the loop's thread, and zenoh only carries what crosses the process;
+without one, zenoh delivers a session's own publications to its own subscribers (on its thread).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import threading
 
 import zenoh
 
+from protocol.bus.local import LocalHub
 from protocol.bus.transport import DataCallback, Handle, LivelinessCallback, Transport
 
 __all__ = ["TransportView"]
@@ -36,23 +39,49 @@ class _ViewHandle:
                 inner.undeclare()
 
 
+class _Both:
+    """A subscription made of a zenoh one (remote samples) and a hub one (local samples)."""
+
+    def __init__(self, remote: Handle, local: Handle) -> None:
+        self._remote, self._local = remote, local
+
+    def undeclare(self) -> None:
+        try:
+            self._local.undeclare()
+        finally:
+            self._remote.undeclare()
+
+
 class TransportView:
     """A :class:`~protocol.bus.transport.Transport` over a shared one; ``close`` is local."""
 
-    def __init__(self, shared: Transport) -> None:
+    def __init__(self, shared: Transport, hub: LocalHub | None = None) -> None:
         self._shared = shared
+        self._hub = hub
         self._handles: list[_ViewHandle] = []
         self._lock = threading.Lock()
         self._closed = False
 
     def put(self, key: str, payload: bytes, *, droppable: bool = False,
             express: bool = False) -> None:
-        """Publish through the shared session (publishers are shared: one per key)."""
+        """Publish through the shared session (publishers are shared: one per key), and to
+        this process's subscribers through the hub."""
         self._shared.put(key, payload, droppable=droppable, express=express)
+        if self._hub is not None:
+            self._hub.deliver(key, payload)
 
-    def subscribe(self, keyexpr: str, callback: DataCallback) -> Handle:
-        """Subscribe on the shared session; undeclared when this view closes."""
-        return self._keep(self._shared.subscribe(keyexpr, callback))
+    def subscribe(self, keyexpr: str, callback: DataCallback, *,
+                  remote_only: bool = False) -> Handle:
+        """Subscribe on the shared session (and the hub); undeclared when this view closes."""
+        if self._hub is None or remote_only:
+            return self._keep(self._shared.subscribe(keyexpr, callback, remote_only=remote_only))
+        local = self._hub.subscribe(keyexpr, callback)
+        try:
+            remote = self._shared.subscribe(keyexpr, callback, remote_only=True)
+        except BaseException:
+            local.undeclare()
+            raise
+        return self._keep(_Both(remote, local))
 
     def declare_token(self, key: str) -> Handle:
         """This agent's own liveliness token on the shared session."""

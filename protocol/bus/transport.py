@@ -58,7 +58,8 @@ class Transport(Protocol):
     def put(self, key: str, payload: bytes, *, droppable: bool = False,
             express: bool = False) -> None: ...
 
-    def subscribe(self, keyexpr: str, callback: DataCallback) -> Handle: ...
+    def subscribe(self, keyexpr: str, callback: DataCallback, *,
+                  remote_only: bool = False) -> Handle: ...
 
     def declare_token(self, key: str) -> Handle: ...
 
@@ -131,13 +132,18 @@ class ZenohTransport:
             self._publishers[(key, droppable, express)] = publisher
         publisher.put(payload)
 
-    def subscribe(self, keyexpr: str, callback: DataCallback) -> Handle:
-        """Call ``callback(key, payload)`` on zenoh's thread for every sample on ``keyexpr``."""
+    def subscribe(self, keyexpr: str, callback: DataCallback, *,
+                  remote_only: bool = False) -> Handle:
+        """Call ``callback(key, payload)`` on zenoh's thread for every sample on ``keyexpr``;
+        ``remote_only``: not for this session's own publications (a container delivers those
+        itself, :mod:`protocol.bus.local`)."""
 
         def on_sample(sample: zenoh.Sample) -> None:
             callback(str(sample.key_expr), sample.payload.to_bytes())
 
-        return self._remember(self._session.declare_subscriber(keyexpr, on_sample))
+        origin = zenoh.Locality.REMOTE if remote_only else zenoh.Locality.ANY
+        return self._remember(self._session.declare_subscriber(keyexpr, on_sample,
+                                                               allowed_origin=origin))
 
     def declare_token(self, key: str) -> Handle:
         """Declare a liveliness token: alive while this session is."""
@@ -185,7 +191,8 @@ class MemoryNetwork:
 
     def __init__(self) -> None:
         self.lock = threading.RLock()
-        self.subscribers: list[tuple[str, DataCallback]] = []
+        #: (key expression, callback, the subscribing endpoint if it hears only others)
+        self.subscribers: list[tuple[str, DataCallback, MemoryTransport | None]] = []
         self.tokens: dict[str, int] = {}
         self.watchers: list[tuple[str, LivelinessCallback]] = []
 
@@ -215,13 +222,16 @@ class MemoryTransport:
             express: bool = False) -> None:
         """Deliver ``payload`` to every matching subscriber, now, on this thread."""
         with self._net.lock:
-            targets = [cb for expr, cb in self._net.subscribers if _matches(expr, key)]
+            targets = [cb for expr, cb, deaf_to in self._net.subscribers
+                       if deaf_to is not self and _matches(expr, key)]
         for callback in targets:
             callback(key, bytes(payload))
 
-    def subscribe(self, keyexpr: str, callback: DataCallback) -> Handle:
-        """Register ``callback`` for keys matching ``keyexpr``."""
-        entry = (keyexpr, callback)
+    def subscribe(self, keyexpr: str, callback: DataCallback, *,
+                  remote_only: bool = False) -> Handle:
+        """Register ``callback`` for keys matching ``keyexpr`` (from other endpoints only, if
+        ``remote_only``)."""
+        entry = (keyexpr, callback, self if remote_only else None)
         with self._net.lock:
             self._net.subscribers.append(entry)
         return self._keep(lambda: self._net.subscribers.remove(entry))

@@ -524,8 +524,9 @@ def test_a_closed_subscription_does_not_break_close_of_a_real_transport() -> Non
                 raise RuntimeError("undeclared twice")
 
     class OnceTransport(MemoryTransport):
-        def subscribe(self, keyexpr: str, callback: Callable[[str, bytes], None]) -> Once:
-            super().subscribe(keyexpr, callback)
+        def subscribe(self, keyexpr: str, callback: Callable[[str, bytes], None], *,
+                      remote_only: bool = False) -> Once:
+            super().subscribe(keyexpr, callback, remote_only=remote_only)
             return Once()
 
     async def body() -> None:
