@@ -134,6 +134,9 @@ class _TickLog:
     #: Every robot's (x, y) now, read from pymunk once per tick: each robot's sense needs all
     #: of them (its sightings), and N senses reading N positions each cost O(N^2) reads.
     positions: tuple[tuple[float, float], ...] | None = None
+    #: Every robot's sightings now, found for all robots at once (one array of the N^2 gaps,
+    #: not N Python loops over N robots: with 24 robots that loop was most of a tick's sensing).
+    sightings: tuple[tuple[RobotSighting, ...], ...] | None = None
 
 
 class World:
@@ -360,15 +363,25 @@ class World:
         return self._log.positions
 
     def _sightings(self, i: int) -> tuple[RobotSighting, ...]:
+        if self._log.sightings is None:
+            self._log.sightings = self._all_sightings()
+        return self._log.sightings[i]
+
+    def _all_sightings(self) -> tuple[tuple[RobotSighting, ...], ...]:
         positions, r = self._positions(), self._scenario.robots.radius
-        (mx, my), reach = positions[i], self._scenario.robots.sensor_range
-        out = []
-        for j, (x, y) in enumerate(positions):
-            # The same floats as pymunk's ``(other.position - me).length``.
-            gap = math.sqrt((x - mx) ** 2 + (y - my) ** 2) - r
-            if j != i and gap <= reach:
-                out.append(RobotSighting(self._ids[j], x, y, gap))
-        return tuple(out)
+        at = np.array(positions, dtype=np.float64).reshape(-1, 2)
+        dx = at[:, 0][None, :] - at[:, 0][:, None]  # row i: every robot's x minus robot i's
+        dy = at[:, 1][None, :] - at[:, 1][:, None]
+        # The same floats as pymunk's ``(other.position - me).length``: squares, a sum and a
+        # correctly rounded square root, as math.sqrt((x - mx) ** 2 + (y - my) ** 2) does.
+        gaps = np.sqrt(dx * dx + dy * dy) - r
+        near = gaps <= self._scenario.robots.sensor_range
+        np.fill_diagonal(near, False)
+        ids = self._ids
+        seen: list[list[RobotSighting]] = [[] for _ in ids]
+        for i, j in zip(*(k.tolist() for k in np.nonzero(near)), strict=True):  # row-major
+            seen[i].append(RobotSighting(ids[j], *positions[j], float(gaps[i, j])))
+        return tuple(tuple(row) for row in seen)
 
     def _walls(self, pos: Vec2d) -> tuple[WallReading, ...]:
         w, h = self._scenario.world.size

@@ -333,3 +333,23 @@ def test_public_names_exist_and_are_documented() -> None:
     import world.physics as module
     for name in module.__all__:
         assert getattr(module, name).__doc__, name
+
+
+def test_sightings_are_every_other_robot_in_range_with_pymunk_s_distance() -> None:
+    # Found for all robots at once (an array of gaps); each must still be exactly what
+    # measuring one pair at a time gives, in id order, and nothing out of range.
+    world = make_world(count=12, extra="[world]\nsize = [300, 300]\n")
+    for cmds in scripted(3, world.robot_ids, 40):
+        world.step(cmds)
+        truth = {r.id: (r.x, r.y) for r in world.snapshot().robots}
+        reach = world.resolved.scenario.robots.sensor_range
+        radius = world.resolved.scenario.robots.radius
+        for rid in world.robot_ids:
+            mx, my = truth[rid]
+            expected = [(other, x, y, math.sqrt((x - mx) ** 2 + (y - my) ** 2) - radius)
+                        for other, (x, y) in truth.items()
+                        if other != rid and math.sqrt((x - mx) ** 2 + (y - my) ** 2) - radius
+                        <= reach]
+            got = [(s.id, s.x, s.y, s.distance) for s in world.sense(rid).robots]
+            assert got == expected
+    assert any(world.sense(r).robots for r in world.robot_ids)  # some robot saw another
