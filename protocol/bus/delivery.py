@@ -21,6 +21,7 @@ import inspect
 import threading
 from collections import deque
 from collections.abc import Awaitable, Callable
+from types import CoroutineType
 from typing import Generic, TypeVar
 
 __all__ = ["BatchDelivery", "BatchHandler", "Counters", "Delivery", "Inbox", "ItemHandler"]
@@ -147,12 +148,16 @@ class Delivery(Generic[V]):
     async def _pump(self, pending: Awaitable[None] | None, batch: list[tuple[str, V]]) -> None:
         if pending is not None:
             await pending
-        while True:
+        handle = self._handle  # read once per batch, not per message: this loop is the bus's
+        while True:            # per-message cost on the receiving side
             for key, value in batch:
                 if self._stopped:
                     return
-                result = self._handle(key, value)
-                if result is not None and inspect.isawaitable(result):
+                result = handle(key, value)
+                # A coroutine (an async handler's result) is checked first: inspect.isawaitable
+                # costs more than the rest of this loop.
+                if result is not None and (type(result) is CoroutineType
+                                           or inspect.isawaitable(result)):
                     await result
             # Set only by a wake-up that ran meanwhile, so the loop has turned since the last
             # batch: other tasks are not starved even when no handler ever suspends.
