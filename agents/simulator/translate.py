@@ -20,31 +20,42 @@ __all__ = ["WALL_NAMES", "camera_frame", "ground_truth", "sense_message", "to_co
 WALL_NAMES = {"west": "left", "east": "right", "south": "bottom", "north": "top"}
 
 
+# Messages are validated from one nested dict in one call into pydantic-core: a constructor
+# per nested model (a Pose, every SensedRobot...) costs a Python __init__ frame each, and for
+# 24 robots' Senses a tick that was a third of building them. Still validated: a NaN out of
+# the physics is refused here, not on the robots' side.
+_SENSE = m.Sense.__pydantic_validator__.validate_python
+_GROUND_TRUTH = m.GroundTruth.__pydantic_validator__.validate_python
+
+
 def sense_message(reading: SenseReading) -> m.Sense:
     """A robot's ``Sense`` from its local reading."""
-    box = reading.box
-    return m.Sense(
-        robot=reading.robot, tick=reading.tick,
-        odometry=m.Pose(x=reading.pose.x, y=reading.pose.y, theta=reading.pose.theta),
-        vx=reading.vx, vy=reading.vy,
-        box=None if box is None else m.Pose(x=box.x, y=box.y, theta=box.theta),
-        robots=[m.SensedRobot(id=r.id, x=r.x, y=r.y) for r in reading.robots],
-        walls={WALL_NAMES.get(w.wall, w.wall): max(0.0, w.distance) for w in reading.walls},
-        obstacles=[m.Obstacle(x=o.x, y=o.y, width=o.width, height=o.height)
-                   for o in reading.obstacles],
-        touching_box=reading.touching_box, bumped=reading.bumped,
-    )
+    box, pose = reading.box, reading.pose
+    sense: m.Sense = _SENSE({
+        "robot": reading.robot, "tick": reading.tick,
+        "odometry": {"x": pose.x, "y": pose.y, "theta": pose.theta},
+        "vx": reading.vx, "vy": reading.vy,
+        "box": None if box is None else {"x": box.x, "y": box.y, "theta": box.theta},
+        "robots": [{"id": r.id, "x": r.x, "y": r.y} for r in reading.robots],
+        "walls": {WALL_NAMES.get(w.wall, w.wall): max(0.0, w.distance) for w in reading.walls},
+        "obstacles": [{"x": o.x, "y": o.y, "width": o.width, "height": o.height}
+                      for o in reading.obstacles],
+        "touching_box": reading.touching_box, "bumped": reading.bumped,
+    })
+    return sense
 
 
 def ground_truth(snap: Snapshot) -> m.GroundTruth:
     """``GroundTruth`` of a snapshot."""
-    return m.GroundTruth(
-        tick=snap.tick,
-        box=m.Pose(x=snap.box.x, y=snap.box.y, theta=snap.box.theta),
-        robots=[m.RobotPose(id=r.id, x=r.x, y=r.y, theta=r.theta) for r in snap.robots],
-        goal=m.GoalPose(x=snap.goal.x, y=snap.goal.y, theta=snap.goal.theta),
-        complete=snap.complete,
-    )
+    box, goal = snap.box, snap.goal
+    truth: m.GroundTruth = _GROUND_TRUTH({
+        "tick": snap.tick,
+        "box": {"x": box.x, "y": box.y, "theta": box.theta},
+        "robots": [{"id": r.id, "x": r.x, "y": r.y, "theta": r.theta} for r in snap.robots],
+        "goal": {"x": goal.x, "y": goal.y, "theta": goal.theta},
+        "complete": snap.complete,
+    })
+    return truth
 
 
 def camera_frame(snap: Snapshot, resolved: ResolvedScenario, frame: int,
