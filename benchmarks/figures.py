@@ -120,12 +120,14 @@ Result = tuple[list[Figure], str]
 
 
 def bus(r: Runner) -> Result:
-    """benchmarks.bus: its own rounds, ratios taken within each round."""
+    """benchmarks.bus: its own rounds, ratios taken within each round; and issue #12's layout
+    figures (routed and two-router against peer-to-peer, raw zenoh), also per round."""
     from benchmarks.bus import CASES, PINGS, ratios
 
     size = ["--window", "0.5", "--reps", "2", "--pings", "300"] if r.quick else []
     out = r.program("benchmarks.bus", "--rounds", str(r.rounds), "--json", *size)
-    rounds = json.loads(out.strip().splitlines()[-1])["rounds"]
+    record = json.loads(out.strip().splitlines()[-1])
+    rounds = record["rounds"]
     per = [ratios({k: v for k, v in x.items() if k in CASES},
                   {k: v for k, v in x.items() if k in PINGS}) for x in rounds]
     loads = r.take_loads()
@@ -137,7 +139,28 @@ def bus(r: Runner) -> Result:
     for case in ("(a) raw zenoh, bytes", "(r) Bus bridge, subscribe_raw"):
         figs.append(Figure("bus", case, [x[case]["msgs"] for x in rounds], " msg/s",
                            loads=loads))
-    return figs, ""
+    return figs + layout_figures(record.get("layouts", []), loads), ""
+
+
+#: Issue #12's layout figures: name → (goal, at least?, target text); no goal: reported only.
+LAYOUT_GOALS: dict[str, tuple[float | None, bool, str]] = {
+    "routed/peer msgs/s": (0.8, True, "≥ 0.8"),
+    "routed/peer round trip": (2.0, False, "≤ 2"),
+    "two-router/peer msgs/s": (None, True, "(reported)"),
+    "two-router/peer round trip": (None, False, "(reported)"),
+}
+
+
+def layout_figures(layouts: list[dict[str, Any]], loads: list[float]) -> list[Figure]:
+    """The layout ratios of ``benchmarks.bus --json``'s ``layouts`` (one entry per round),
+    each the median of the per-round ratios; a run without layouts says so."""
+    from benchmarks.bus import layout_ratios
+
+    if not layouts:
+        return [Figure("bus", "layouts", None, note="benchmarks.bus ran without layouts")]
+    per = [layout_ratios(x) for x in layouts]
+    return [Figure("bus", f"layout {name}", [x[name] for x in per], "x", text, goal, up, loads)
+            for name, (goal, up, text) in LAYOUT_GOALS.items()]
 
 
 def recorder(r: Runner) -> Result:

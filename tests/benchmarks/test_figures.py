@@ -1,0 +1,40 @@
+"""run_all's reading of benchmarks.bus: issue #12's layout figures, per round, judged."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from benchmarks.figures import layout_figures
+
+
+def layout_round(peer: float, routed: float, two: float, rtt: tuple[float, float, float]
+                 ) -> dict[str, Any]:
+    return {name: {"msgs": msgs, "mb": 1.0, "rtt_us": us, "bus_rtt_us": us}
+            for name, msgs, us in zip(("peer", "routed", "two-router"), (peer, routed, two),
+                                      rtt, strict=True)}
+
+
+def test_layout_ratios_are_medians_of_rounds_with_their_targets() -> None:
+    rounds = [layout_round(100.0, 90.0, 50.0, (10.0, 15.0, 30.0)),
+              layout_round(100.0, 70.0, 60.0, (10.0, 25.0, 40.0)),
+              layout_round(100.0, 85.0, 55.0, (10.0, 18.0, 35.0))]
+    figs = {f.name: f for f in layout_figures(rounds, [1.0, 2.0])}
+    msgs = figs["layout routed/peer msgs/s"]
+    assert msgs.values == [0.9, 0.7, 0.85] and msgs.value == 0.85 and msgs.met is True
+    rtt = figs["layout routed/peer round trip"]
+    assert rtt.value == 1.8 and rtt.met is True and rtt.target == "≤ 2"
+    assert figs["layout two-router/peer msgs/s"].value == 0.55
+    assert figs["layout two-router/peer round trip"].met is None  # reported, no target
+    assert msgs.loads == [1.0, 2.0]
+
+
+def test_a_routed_layout_slower_than_its_target_is_not_met() -> None:
+    figs = {f.name: f for f in layout_figures([layout_round(100.0, 50.0, 40.0,
+                                                            (10.0, 30.0, 40.0))], [])}
+    assert figs["layout routed/peer msgs/s"].met is False
+    assert figs["layout routed/peer round trip"].met is False
+
+
+def test_a_run_without_layouts_says_so() -> None:
+    (fig,) = layout_figures([], [])
+    assert fig.value is None and "without layouts" in fig.note
