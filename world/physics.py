@@ -379,8 +379,10 @@ class World:
         np.fill_diagonal(near, False)
         ids = self._ids
         seen: list[list[RobotSighting]] = [[] for _ in ids]
-        for i, j in zip(*(k.tolist() for k in np.nonzero(near)), strict=True):  # row-major
-            seen[i].append(RobotSighting(ids[j], *positions[j], float(gaps[i, j])))
+        rows, cols = np.nonzero(near)  # row-major: each robot's sightings in id order
+        for i, j in zip(rows.tolist(), cols.tolist(), strict=True):
+            x, y = positions[j]
+            seen[i].append(RobotSighting(ids[j], x, y, float(gaps[i, j])))
         return tuple(tuple(row) for row in seen)
 
     def _walls(self, pos: Vec2d) -> tuple[WallReading, ...]:

@@ -158,8 +158,10 @@ class Simulator(Agent):
                    if r in self._alive and self._missed.get(r, 0) < UNRESPONSIVE_AFTER}
         self._missing = set(waiting)
         self._replies_in = asyncio.get_running_loop().create_future()
-        for rid in self.world.robot_ids:
-            self.bus.publish(t.SENSE, sense_message(self.world.sense(rid)), id=rid)
+        # Built first, then sent back to back: a robot's reply arriving while the rest are
+        # still being built would take the GIL from the world at every put (publish_all).
+        self.bus.publish_all(t.SENSE, [(rid, sense_message(self.world.sense(rid)))
+                                       for rid in self.world.robot_ids])
         self.clock.mark("sense")
         snap = self.world.snapshot()
         self.bus.publish(t.GROUND_TRUTH, ground_truth(snap))

@@ -26,7 +26,7 @@ import inspect
 import logging
 import math
 import time
-from collections.abc import Awaitable, Callable
+from collections.abc import Awaitable, Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
@@ -170,6 +170,31 @@ class Bus:
         stamped = self.stamp(msg)
         self._transport.put(key, encode(stamped), droppable=droppable, express=topic.express)
         counters.sent += 1
+        return stamped
+
+    def publish_all(self, topic: Topic[M], msgs: Sequence[tuple[str | None, M]]) -> list[M]:
+        """Stamp and encode every ``(id, msg)``, then send them all back to back; returns the
+        messages as sent.
+
+        For a burst whose replies come back at once (the world's Senses, one per robot): every
+        ``put`` releases the GIL, and a reply to the first arriving on zenoh's thread while the
+        next is still being built takes it, at the cost of a thread switch per message. Sent
+        together, the burst is out before the first reply is in.
+        """
+        out: list[tuple[str, bytes, Counters]] = []
+        stamped: list[M] = []
+        for id, msg in msgs:
+            if not isinstance(msg, topic.model):
+                raise TypeError(f"{topic.suffix} carries {topic.model.__name__}, "
+                                f"not {type(msg).__name__}")
+            key, counters = self._routes.get((topic.suffix, id)) or self._route(topic, id)
+            sent = self.stamp(msg)
+            stamped.append(sent)
+            out.append((key, encode(sent), counters))
+        put, express = self._transport.put, topic.express
+        for key, payload, counters in out:
+            put(key, payload, express=express)
+            counters.sent += 1
         return stamped
 
     def _route(self, topic: Topic[M], id: str | None) -> tuple[str, Counters]:

@@ -158,6 +158,40 @@ def test_per_agent_topics_need_an_id_and_filter_by_it() -> None:
     run(body())
 
 
+def test_publish_all_stamps_routes_and_sends_each_in_order() -> None:
+    async def body() -> None:
+        _, alice, bob = pair()
+        mine, everyone = Collector(), Collector()
+        bob.subscribe(DRIVE, mine, id="robot-2")
+        bob.subscribe(DRIVE, everyone)
+        alice.publish(READY, ready(0))  # sequence numbers go on across both ways of sending
+        sent = alice.publish_all(DRIVE, [(r, Drive(robot=r, tick=4, vx=1, vy=0))
+                                         for r in ("robot-1", "robot-2", "robot-3")])
+        received = await everyone.until(3)
+        assert received == sent
+        assert [d.header.seq for d in received] == [2, 3, 4]
+        assert [d.robot for d in received] == ["robot-1", "robot-2", "robot-3"]
+        await settle(bob)
+        assert [d.robot for d in mine.items] == ["robot-2"]
+        assert alice.statistics().topics[DRIVE.key(alice.run, "robot-1")].sent == 1
+
+    run(body())
+
+
+def test_publish_all_sends_nothing_if_one_message_is_of_the_wrong_model() -> None:
+    async def body() -> None:
+        _, alice, bob = pair()
+        everyone = Collector()
+        bob.subscribe(DRIVE, everyone)
+        good = Drive(robot="robot-1", tick=0, vx=0, vy=0)
+        with pytest.raises(TypeError, match="carries Drive"):
+            alice.publish_all(DRIVE, [("robot-1", good), ("robot-2", ready(1))])  # type: ignore[misc]
+        await settle(bob)
+        assert everyone.items == []
+
+    run(body())
+
+
 # --- subscribing -----------------------------------------------------------------------------
 
 
