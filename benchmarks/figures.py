@@ -197,7 +197,10 @@ def world(r: Runner) -> Result:
              ("3 robots sharing one process", "shared", "paper", None),
              ("world and 3 robots in one process", "one", "paper", 100.0),
              ("24 robots sharing one process", "shared", "swarm-24", 10.0),
-             ("24 robots, a process each", "process", "swarm-24", None)]
+             ("24 robots, a process each", "process", "swarm-24", None),
+             # The container's agents hear each other through its LocalHub, not zenoh's thread:
+             # what that is worth with 24 robots (the world's Senses never leave the process).
+             ("world and 24 robots in one process", "one", "swarm-24", None)]
     figs, phases = [], []
     for name, placement, scenario, goal in cases:
         path = str(shipped_scenarios()[scenario])
