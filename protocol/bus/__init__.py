@@ -7,7 +7,9 @@
 * :mod:`~protocol.bus.bus` — :class:`Bus`: typed publish/subscribe, headers, liveliness,
   statistics;
 * :mod:`~protocol.bus.shared` — :class:`TransportView`: one agent's share of a session that
-  several agents of one process use.
+  several agents of one process use;
+* :mod:`~protocol.bus.local` — :class:`LocalHub`: delivery between the agents of one process
+  on its loop's thread, without a trip through zenoh's.
 """
 
 from __future__ import annotations
