@@ -259,27 +259,32 @@ def test_a_handler_can_close_its_own_subscription() -> None:
 
 
 def test_a_burst_wakes_the_loop_once() -> None:
+    # Counted on both ways of scheduling a wake-up: the memory transport puts on the loop's own
+    # thread, where the inbox uses call_soon (zenoh's thread would use call_soon_threadsafe).
     async def body() -> None:
         _, alice, bob = pair()
         got = Collector()
         bob.subscribe(READY, got)
         loop = asyncio.get_running_loop()
         wakes = 0
-        original = loop.call_soon_threadsafe
+        originals = loop.call_soon, loop.call_soon_threadsafe
 
-        def counting(callback: Callable[[*Ts], object], *args: *Ts,
-                     context: Context | None = None) -> asyncio.Handle:
-            nonlocal wakes
-            wakes += 1
-            return original(callback, *args, context=context)
+        def counting(original: Callable[..., asyncio.Handle]) -> Callable[..., asyncio.Handle]:
+            def schedule(callback: Callable[[*Ts], object], *args: *Ts,
+                         context: Context | None = None) -> asyncio.Handle:
+                nonlocal wakes
+                wakes += getattr(callback, "__name__", "") == "_wake"
+                return original(callback, *args, context=context)
+            return schedule
 
-        loop.call_soon_threadsafe = counting  # type: ignore[method-assign]
+        loop.call_soon = counting(originals[0])  # type: ignore[method-assign, assignment]
+        loop.call_soon_threadsafe = counting(originals[1])  # type: ignore[method-assign, assignment]
         try:
             for i in range(100):
                 alice.publish(READY, ready(i))
             await got.until(100)
         finally:
-            loop.call_soon_threadsafe = original  # type: ignore[method-assign]
+            loop.call_soon, loop.call_soon_threadsafe = originals  # type: ignore[method-assign]
         assert wakes == 1
 
     run(body())
