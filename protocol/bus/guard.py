@@ -9,8 +9,9 @@ heartbeat) and never delivered. The rules, in the order they are checked:
    from the learner, robots named only if they are in the team.
 2. **Numbers**: every number in the body within :data:`HUGE` (a pose a million units away or a
    force of 10¹² is a bug, not a push).
-3. **Sim time**: it comes from the world, so nobody's clock may run ahead of the newest admitted
-   one by more than :data:`MAX_STEP` plus :data:`MAX_RATE` times the wall time between the two.
+3. **Sim time**: it comes from the world, so nobody's clock may run ahead of what was admitted
+   by more than :data:`MAX_STEP` plus :data:`MAX_RATE` times the wall time since (measured from
+   whichever admitted message allows the most, not merely the newest).
    That wall time is the larger of the senders' (``wall_time``: what matters is when they were
    sent, not when a busy receiver got to them) and the receiver's own (a sender's clock may be
    off; the receiver's cannot be forged); a ``wall_time`` more than :data:`FUTURE_SLACK` ahead
@@ -82,7 +83,7 @@ class Guard:
                  clock: Callable[[], float] = time.time) -> None:
         self.team = frozenset(team) if team is not None else None
         self._clock = clock
-        self._high: _KeyClock | None = None
+        self._high: tuple[_KeyClock | None, _KeyClock | None] = (None, None)
         self._keys: dict[str, _KeyClock] = {}
         self.newest_term = 0
         self._leaders: dict[int, str] = {}
@@ -110,11 +111,14 @@ class Guard:
                 return f"sim time went back from {last.sim:g} to {sim:g} s"
             if _leaps(last, sim, wall, now):
                 return f"sim time leaps from {last.sim:g} to {sim:g} s"
-        high = self._high
-        if high is not None and _leaps(high, sim, wall, now):
-            return f"sim time {sim:g} s leaps ahead of the newest {high.sim:g} s"
-        if high is None and sim > HUGE:
-            return f"sim time {sim:g} s is absurd"
+        by_seen, by_wall = self._high
+        if by_seen is None or by_wall is None:
+            return f"sim time {sim:g} s is absurd" if sim > HUGE else None
+        allowed = max(by_seen.sim + MAX_RATE * max(0.0, now - by_seen.seen),
+                      by_wall.sim + MAX_RATE * max(0.0, wall - by_wall.wall)) + MAX_STEP
+        if sim > allowed:
+            newest = max(by_seen.sim, by_wall.sim)
+            return f"sim time {sim:g} s leaps ahead of the newest {newest:g} s"
         return None
 
     # --- terms and rounds ------------------------------------------------------------------
@@ -138,8 +142,17 @@ class Guard:
         header, seen = msg.header, self._clock()
         self._keys[key] = now = _KeyClock(header.seq, header.sim_time,
                                           min(header.wall_time, seen), seen)
-        if self._high is None or header.sim_time > self._high.sim:
-            self._high = now
+        # The references for "how far may a clock lead": of everything admitted, the one that
+        # allows the most by the receiver's clock, and by the senders'. (Merely the newest would
+        # let a late message, a hair newer than the last, reset the allowance just before the
+        # world's next tick arrives from a long way ahead, as after a router restart.)
+        by_seen, by_wall = self._high
+        sim = header.sim_time
+        if by_seen is None or sim - MAX_RATE * now.seen > by_seen.sim - MAX_RATE * by_seen.seen:
+            by_seen = now
+        if by_wall is None or sim - MAX_RATE * now.wall > by_wall.sim - MAX_RATE * by_wall.wall:
+            by_wall = now
+        self._high = (by_seen, by_wall)
         if isinstance(msg, _TERMED):
             if msg.term > self.newest_term and not isinstance(msg, m.Experience | m.Advice):
                 self.newest_term = msg.term

@@ -199,3 +199,25 @@ def test_the_bus_counts_refusals_apart_from_invalid_payloads() -> None:
         liar.close()
 
     asyncio.run(body())
+
+
+def test_a_late_message_a_hair_newer_does_not_reset_the_allowance() -> None:
+    """After a router restart: the receiver last heard the world at 37 s; 2 s later a robot that
+    was cut off too speaks, stamped with the last sim time it knew (37.05 s) and the wall clock
+    of now, then the world's tick from 83.6 s arrives (it ran on alone). The world's clock may
+    have run 2 s x MAX_RATE meanwhile, so the tick passes."""
+    clock = Clock()
+    guard = Guard(TEAM, clock=clock)
+    truth = m.GroundTruth(tick=1, box=POSE, robots=[], goal=m.GoalPose(x=1, y=1))
+    assert refuse(guard, t.GROUND_TRUTH, stamped(truth, "world", seq=1, sim=37.0)) is None
+    clock.now += 2.0
+    late = stamped(m.Ready(term=1, round=1, robot="robot-1"), "robot-1", sim=37.05,
+                   wall=clock.now)
+    assert refuse(guard, t.READY, late) is None
+    tick = stamped(m.Ready(term=1, round=1, robot="robot-2"), "robot-2", sim=83.6,
+                   wall=clock.now)
+    assert refuse(guard, t.READY, tick) is None
+    # ... and a clock further than that is still a leap.
+    assert refuse(guard, t.READY, stamped(m.Ready(term=1, round=1, robot="robot-3"), "robot-3",
+                                          sim=37.0 + MAX_STEP + 2.0 * MAX_RATE + 10.0,
+                                          wall=clock.now)) is not None
