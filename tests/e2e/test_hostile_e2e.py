@@ -30,12 +30,12 @@ from world.scenarios import find_scenario
 
 PER_TOPIC = 10_000
 #: Bad payloads a robot may have been sent but not yet counted (its heartbeats say how many it
-#: has): the flood keeps step with the slowest robot instead of piling 190 000 messages into
+#: has): the flood keeps step with the slowest robot instead of piling 200 000 messages into
 #: zenoh's queues, where a run that ends first would leave them unread.
 WINDOW = 3_000
 #: Sim seconds per wall second: a live run at a fixed speed (not --speed max, where the world
 #: outruns agents busy refusing), slow enough that the run lasts, even on a slow machine, until
-#: every agent has read its share of the 190 000.
+#: every agent has read its share of the 200 000.
 SPEED = "0.5"
 RUN = "hostile"
 SEED = 2
