@@ -116,6 +116,7 @@ class Coordinator:
         self._settled: list[Point] = []
         self._last: Command | None = None
         self._unresponsive = False
+        self._speed: float | None = None  # the box's speed under the last push (units/s)
 
     @property
     def round(self) -> int:
@@ -285,7 +286,11 @@ class Coordinator:
         r = self._round
         assert r.before is not None  # set when the round started
         r.source, r.action = source, None if source == "leader" else r.action
-        r.duration = strategy.step_duration(r.before, r.goal, self._p.behaviour)
+        # Time the push against where it aims (round an obstacle: the next waypoint), so that
+        # a long push does not carry the box past a corner of its way.
+        aim = plans.aim(r.before, r.goal, obs.obstacles if obs else (), self._p.robot)
+        r.duration = strategy.step_duration(r.before, aim, self._p.behaviour, self._speed,
+                                            final=aim == r.goal)
         r.command = Command(term=self.term, round=r.number, assignments=list(assignments),
                             duration=r.duration, source=source)
         r.ready, r.started, self.phase = set(), self._now(), LeadPhase.ASSEMBLE
@@ -310,6 +315,8 @@ class Coordinator:
             box_before=r.before, box_after=obs.box, goal=r.goal, duration=r.duration,
             rejected=[b % 1.0 for b in r.rejected]))
         self._settled.append((obs.box.x, obs.box.y))
+        if r.duration > 0.0:
+            self._speed = math.hypot(obs.box.x - r.before.x, obs.box.y - r.before.y) / r.duration
         self._failures, self._blocked_betas, self._last = 0, [], cmd
         self.phase = LeadPhase.OBSERVE
         self._start(obs)

@@ -103,15 +103,24 @@ class BehaviourParams:
     blocked_after: float = 6.0
 
     # --- rounds (the leader) -------------------------------------------------------------------
-    #: Sim seconds of one "begin transportation" push step (the learner's default prediction).
-    push_duration: float = 1.0
-    #: Within this distance of the goal a push step shortens in proportion: a full step moves
-    #: the box ~20 units (three robots), which would overshoot the tolerance back and forth ...
-    fine_distance: float = 30.0
-    #: ... down to this many sim seconds (two ticks).
+    #: Sim seconds of the longest "begin transportation" push step. Only the push moves the box;
+    #: the rest of a round (advice, walking to the contacts, Ready, settling) is ~1.5-2 s whatever
+    #: the push's length, so with 1 s pushes the time to goal was 5-9x the full-force bound
+    #: (issue 13). Three seconds move the paper's box ~60 units, a third of a typical distance,
+    #: and still leave a round to correct the heading before the box drifts far off the line.
+    push_duration: float = 3.0
+    #: Prior of the box's speed under a push (units/s), until a round has measured it: three
+    #: robots of 3300 move the paper's box ~20 units in a 1 s push.
+    push_speed: float = 20.0
+    #: A push near the goal is timed to cover this fraction of what is left (distance, plus the
+    #: orientation error weighted by ``orientation_weight``) at the measured speed: it stops
+    #: short rather than overshoot the tolerance back and forth ...
+    approach_fraction: float = 0.8
+    #: ... and lasts at least this many sim seconds (two ticks).
     min_push: float = 0.2
-    #: Sim seconds after a push before the box is measured (it slides briefly after the push).
-    settle_time: float = 0.3
+    #: Sim seconds after a push before the box is measured (it slides briefly after the push;
+    #: on the shipped floors it is at rest within two ticks).
+    settle_time: float = 0.2
     #: Wall seconds to wait for Advice before asking again ...
     advice_timeout: float = 2.0
     #: ... and how many requests before the leader's own fallback strategy takes the round.

@@ -60,8 +60,21 @@ def goal_reached(box: Pose, goal: GoalPose, robot: RobotParams, fraction: float)
     return orientation_error(box, goal) <= fraction * robot.goal_angle_tolerance
 
 
-def step_duration(box: Pose | GoalPose, goal: GoalPose, params: BehaviourParams) -> float:
-    """How long to push this round: a full step, shortened close to the goal so the box does
-    not overshoot it."""
-    near = math.hypot(box.x - goal.x, box.y - goal.y) / max(params.fine_distance, 1e-9)
-    return max(params.min_push, params.push_duration * min(1.0, near))
+def step_duration(box: Pose | GoalPose, goal: GoalPose, params: BehaviourParams,
+                  speed: float | None = None, final: bool = True) -> float:
+    """How long to push this round toward ``goal`` (the goal, or a waypoint round an obstacle).
+
+    Long while far (``params.push_duration``): the push is the only part of a round that moves
+    the box, so fewer, longer rounds get there sooner. Near it, the push is timed to cover
+    ``approach_fraction`` of what is left (the distance plus the weighted orientation error) at
+    ``speed``, the box's speed under the last push (``params.push_speed`` before one is
+    measured), so that it stops short of the goal rather than beyond it. A waypoint round an
+    obstacle (``final`` False) is pushed all the way to: the box need not stop there, the next
+    round turns it toward the next one.
+    """
+    left = math.hypot(box.x - goal.x, box.y - goal.y)
+    if isinstance(box, Pose):
+        left += params.orientation_weight * orientation_error(box, goal)
+    v = speed if speed is not None and speed > 0.0 else params.push_speed
+    wanted = (params.approach_fraction if final else 1.0) * left / max(v, 1e-9)
+    return max(params.min_push, min(params.push_duration, wanted))

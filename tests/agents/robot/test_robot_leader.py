@@ -251,11 +251,15 @@ def test_a_goal_change_replans_a_round_still_gathering() -> None:
 def test_the_leader_pushes_with_the_team_for_the_step() -> None:
     async def body(bench: Bench) -> None:
         await make_leader(bench)
-        await all_ready(bench, await command(bench))
+        cmd = await command(bench)
+        await all_ready(bench, cmd)
+        ticks = round(cmd.duration * 10)  # the step's length at 10 Hz
         x, y = bench.stand(ME.beta)
-        replies = [await bench.sense(x=x, y=y, box=BOX, touching_box=True) for _ in range(12)]
+        replies = [await bench.sense(x=x, y=y, box=BOX, touching_box=True)
+                   for _ in range(ticks + 2)]
         pushes = [r for r in replies if isinstance(r, m.Push)]
-        assert len(pushes) == 10 and all(isinstance(r, m.Push) for r in replies[:10])
+        assert ticks >= 2 and len(pushes) == ticks
+        assert all(isinstance(r, m.Push) for r in replies[:ticks])
         assert (pushes[0].beta, pushes[0].theta, pushes[0].force) == (ME.beta, ME.theta, ME.force)
         assert bench.agent.state == "lead:settle"
 

@@ -54,8 +54,21 @@ def test_goal_reached_uses_a_safety_fraction_of_the_tolerance() -> None:
     assert not strategy.goal_reached(Pose(x=100.0, y=100.0, theta=0.3), angled, ROBOT, 0.8)
 
 
-def test_the_push_step_shortens_near_the_goal() -> None:
+def test_the_push_step_is_long_far_from_the_goal_and_timed_to_stop_short_near_it() -> None:
     goal = GoalPose(x=100.0, y=100.0)
-    assert strategy.step_duration(Pose(x=200.0, y=100.0), goal, PARAMS) == PARAMS.push_duration
-    assert strategy.step_duration(Pose(x=115.0, y=100.0), goal, PARAMS) == pytest.approx(0.5)
+    # Far: the longest step (it was 1 s, and rounds spent 5-9x the full-force bound).
+    assert PARAMS.push_duration >= 2.5
+    assert strategy.step_duration(Pose(x=300.0, y=100.0), goal, PARAMS) == PARAMS.push_duration
+    # Near: 0.8 of the 15 units left at the prior speed of 20 units/s ...
+    assert strategy.step_duration(Pose(x=115.0, y=100.0), goal, PARAMS) == pytest.approx(0.6)
+    # ... or at the speed the last push measured.
+    assert strategy.step_duration(Pose(x=115.0, y=100.0), goal, PARAMS, speed=10.0) == (
+        pytest.approx(1.2))
     assert strategy.step_duration(Pose(x=100.5, y=100.0), goal, PARAMS) == PARAMS.min_push
+
+
+def test_the_push_step_counts_the_orientation_still_to_turn() -> None:
+    turned = GoalPose(x=100.0, y=100.0, theta=math.pi / 2)
+    at = Pose(x=100.0, y=100.0, theta=math.pi / 2 - 0.5)
+    want = PARAMS.approach_fraction * PARAMS.orientation_weight * 0.5 / PARAMS.push_speed
+    assert strategy.step_duration(at, turned, PARAMS) == pytest.approx(want)
