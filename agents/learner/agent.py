@@ -51,6 +51,7 @@ from agents.learner.decide import (
     learn,
     learn_rejection,
     situate,
+    stood,
 )
 from agents.learner.dynamics import ExpectedResponse, PushResponse
 from agents.learner.params import LearnerParams, flat_params, with_overrides
@@ -120,7 +121,8 @@ def arbitration_fields(d: Decision) -> dict[str, float]:
     out = {"ga_value": arb.ga_value, "rl_value": arb.rl_value, "ga_predicted": i.ga_predicted,
            "rl_predicted": i.rl_predicted, "rl_q": i.rl_q, "rl_visits": float(i.rl_visits),
            "discount": i.discount, "forced": float(arb.forced),
-           "ga_seeds": float(d.ga.seeded),
+           "ga_seeds": float(d.ga.seeded), "ga_kept": float(d.ga.kept),
+           "ga_factor": d.ga.factor, "rl_factor": d.rl.factor,
            "torque_target": d.ga.torque_target, "usable_contacts": float(d.usable)}
     for name in ("ga", "rl", "scale"):
         record = getattr(i.stats, name)
@@ -150,7 +152,7 @@ class LearnerAgent(Agent):
             # A new episode (saved with the first update): what an earlier one took in is not
             # this one's. A learner restarted within its episode keeps both the count and ids.
             self.kb = replace(self.kb, episodes=self.kb.episodes + 1, episode=episode,
-                              experiences=())
+                              experiences=(), formation=())
         self._taken = set(self.kb.experiences)
         self._decisions: OrderedDict[tuple[int, int], Pending] = load_pending(self.kb_path)
         self._started = False  # whether the "start" snapshot is out
@@ -166,12 +168,28 @@ class LearnerAgent(Agent):
         self._heard: OrderedDict[tuple[int, int], None] = OrderedDict()  # experiences seen
         self._deferred: m.StrategyRequest | None = None
         self._release: asyncio.TimerHandle | None = None
+        self._stood_at = (0, 0)  # the (term, round) whose contacts kb.formation holds
 
     async def setup(self) -> None:
-        """Listen for requests and experiences."""
+        """Build the GA's tables and the catalogue, then listen for requests and experiences."""
+        self._warm_up()
         self.bus.subscribe(t.STRATEGY_REQUEST, self._on_request)
         self.bus.subscribe(t.EXPERIENCE, self._on_experience)
         self.bus.watch_alive(self._on_alive)
+
+    def _warm_up(self) -> None:
+        # One throwaway decision for the scenario's box and team, before the liveliness token
+        # (the world waits for it): the first real one otherwise spent ~0.3 s of wall time
+        # building lookup tables while the world, at --speed max, ran ~5 s of sim time on.
+        s = self.scenario
+        if s.robots.count < 2:
+            return
+        w, h = s.world.size[0], s.world.size[1]
+        state = TaskState(
+            box=(0.5 * w, 0.5 * h, 0.0), box_size=(s.box.size[0], s.box.size[1]),
+            goal=(0.75 * w, 0.5 * h), robots=tuple(f"r{i}" for i in range(s.robots.count)),
+            robot_radius=s.robots.radius, max_force=s.robots.max_force, arena=(w, h))
+        decide(state, knowledge.KnowledgeBase.fresh(self.params), self.params, 0, self.strategy)
 
     def _on_alive(self, agent: str, alive: bool) -> None:
         # Published when a recorder is listening, not at setup: sooner it would reach nobody.
@@ -288,6 +306,10 @@ class LearnerAgent(Agent):
                 # It refused our contacts as unreachable: learn to stand further off the walls.
                 kb = learn_rejection(kb, self.params)
                 self.learned += 1
+        if (exp.term, exp.round) >= self._stood_at and exp.assignments:
+            # Where the robots stand now (a resent older round does not move them back).
+            self._stood_at = (exp.term, exp.round)
+            kb = stood(kb, [a.beta for a in exp.assignments])
         self._taken.add(eid)
         # ``learn`` builds a new base from the learned numbers: carry the episode's ids over.
         self.kb = replace(kb, episode=self.kb.episode, experiences=(*self.kb.experiences, eid))

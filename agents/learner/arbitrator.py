@@ -9,10 +9,15 @@ Each source gets a value on the scale of one round's reward (arena units):
 
 Then each value is blended with the source's own record, the running mean of the rewards realised
 when it was chosen, weighted ``count/(count + record_prior)``. So predictions rule at first and
-results rule later. The probabilities are a two-way softmax at a temperature proportional to the
-running mean |reward| (so the arbitrator is scale-free), clipped to [p_min, 1 - p_min] so that a
-source whose record went bad can come back. The choice is sampled with the decision's seeded rng;
-every input, the temperature and both values are returned (and logged in every Advice).
+results rule later. Last, each value is scaled by the share of its round spent pushing
+(``ga_factor``, ``rl_factor``: :func:`agents.learner.formation.round_factor`), relative to the
+larger of the two, so the values compare gain per second of round: a proposal that makes the
+robots walk to new contacts must gain about twice as much per push (issue 13: the walking, not
+the pushing, took most of the time). The probabilities are a two-way softmax at a temperature
+proportional to the running mean |reward| (so the arbitrator is scale-free), clipped to
+[p_min, 1 - p_min] so that a source whose record went bad can come back. The choice is sampled
+with the decision's seeded rng; every input, the temperature and both values are returned (and
+logged in every Advice).
 
 One rule beyond the paper's probabilistic choice (issue 13's review): when one value says the
 box gains ground and the other says it loses ground, the gainer is taken with certainty. The
@@ -87,6 +92,8 @@ class ArbiterInputs:
     rl_visits: int  #: how often (s, a) was learned from
     discount: float  #: gamma, to bring Q to one round's scale
     stats: ArbiterStats  #: the records at decision time
+    ga_factor: float = 1.0  #: share of the GA proposal's round spent pushing (no walk: most)
+    rl_factor: float = 1.0  #: the same for the RL proposal (formation.round_factor)
 
 
 @dataclass(frozen=True)
@@ -108,8 +115,13 @@ def arbitrate(inputs: ArbiterInputs, params: ArbiterParams, rng: np.random.Gener
     """Weigh the two proposals and sample one (one uniform draw from ``rng``)."""
     trust = inputs.rl_visits / (inputs.rl_visits + params.visit_prior)
     rl_estimate = trust * (1.0 - inputs.discount) * inputs.rl_q + (1 - trust) * inputs.rl_predicted
-    ga_value = _with_record(inputs.ga_predicted, inputs.stats.ga, params.record_prior)
-    rl_value = _with_record(rl_estimate, inputs.stats.rl, params.record_prior)
+    # Relative factors: values stay on one round's reward scale (the temperature's) and only
+    # the proposal that walks where the other does not is marked down.
+    top = max(inputs.ga_factor, inputs.rl_factor, 1e-12)
+    ga_value = inputs.ga_factor / top * _with_record(inputs.ga_predicted, inputs.stats.ga,
+                                                     params.record_prior)
+    rl_value = inputs.rl_factor / top * _with_record(rl_estimate, inputs.stats.rl,
+                                                     params.record_prior)
     temperature = params.temperature * max(inputs.stats.scale.mean, params.scale_floor)
     z = max(-50.0, min(50.0, (ga_value - rl_value) / temperature))  # exp() must not overflow
     p_ga = min(max(1.0 / (1.0 + math.exp(-z)), params.p_min), 1.0 - params.p_min)

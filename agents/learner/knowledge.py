@@ -1,8 +1,9 @@
 """The learner's knowledge base and its persistence (one JSON file).
 
 Holds the Q-table and visit counts, the dynamic model, the arbitrator's records, the last GA
-formation that paid off in each state (the GA's seed), the wall margin learned from the leader's
-rejections, metadata (format version, table shape, rounds learned) and the ids (``term/round``)
+formation that paid off in each state (the GA's seed), where the robots stand now (the last
+round's contacts), the wall margin learned from the leader's rejections, metadata (format
+version, table shape, rounds learned) and the ids (``term/round``)
 of every experience of the current episode taken in, learned from or not: a restarted learner
 takes each missed experience in exactly once, and ``boxpush check`` proves from the log that none
 was lost. Files written before the newer fields existed still load (they start empty). The
@@ -74,6 +75,9 @@ class KnowledgeBase:
     #: extra standing margin learned from the leader's rejections (reach.py)
     wall_margin: float = 0.0
     episodes: int = 0  #: episodes that used this base (the training curve counts them)
+    #: where the robots stand now: the contacts (β) of the last round taken in, this episode
+    #: (a walk to new ones costs a round time: formation.py)
+    formation: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         if self.q.ndim != 2 or self.q.shape != self.visits.shape:
@@ -108,7 +112,8 @@ class KnowledgeBase:
                 "dynamics": to_jsonable(self.dynamics), "arbiter": to_jsonable(self.arbiter),
                 "elites": {str(k): list(v) for k, v in sorted(self.elites.items())},
                 "wall_margin": self.wall_margin, "episodes": self.episodes,
-                "episode": self.episode, "experiences": list(self.experiences)}
+                "episode": self.episode, "experiences": list(self.experiences),
+                "formation": list(self.formation)}
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], source: str = "knowledge base") -> KnowledgeBase:
@@ -135,10 +140,14 @@ class KnowledgeBase:
             margin = float(data.get("wall_margin", 0.0))
             if not 0.0 <= margin < float("inf"):
                 raise ValueError("wall_margin must be finite and >= 0")
+            formation = tuple(float(b) for b in data.get("formation", ()))
+            if not all(0.0 <= b < 1.0 for b in formation):
+                raise ValueError("a formation's contacts must be in [0, 1)")
             kb = cls(q, visits, DynamicModel.from_dict(data["dynamics"]),
                      ArbiterStats.from_dict(data["arbiter"]), int(data["rounds"]),
                      elites=elites, wall_margin=margin, episodes=int(data.get("episodes", 0)),
-                     experiences=tuple(taken), episode=str(data.get("episode", "")))
+                     experiences=tuple(taken), episode=str(data.get("episode", "")),
+                     formation=formation)
         except (KeyError, TypeError, ValueError) as exc:
             what = f"missing key {exc}" if isinstance(exc, KeyError) else str(exc)
             raise KnowledgeError(f"{source}: malformed knowledge base: {what}") from exc

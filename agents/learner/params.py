@@ -25,6 +25,7 @@ __all__ = [
     "THETA_BITS",
     "ArbiterParams",
     "DynamicsParams",
+    "FormationParams",
     "GAParams",
     "LearnerParams",
     "QParams",
@@ -141,8 +142,10 @@ class ArbiterParams:
     #: Never applied against a predicted gain when the other side predicts a loss.
     p_min: float = 0.02
     #: Softmax temperature, as a multiple of the running mean |reward|. At 0.5 a 20% better
-    #: value gave only 0.6 : 0.4 (close to a coin flip); at 0.15 it gives ~0.8 : 0.2.
-    temperature: float = 0.15
+    #: value gave only 0.6 : 0.4 (close to a coin flip); at 0.15 ~0.8 : 0.2, and real runs still
+    #: executed the proposal predicted to gain less in a third of the rounds; at 0.08 a 10%
+    #: better value is taken ~0.78 of the time, a 20% better one ~0.92.
+    temperature: float = 0.08
     #: Smallest reward scale the temperature uses (arena units), before any reward is seen.
     scale_floor: float = 1.0
     #: Visits at which a Q value is trusted half-and-half against the model's prediction.
@@ -206,6 +209,27 @@ class ReachParams:
 
 
 @dataclass(frozen=True)
+class FormationParams:
+    """What changing the robots' contacts costs a round (formation.py): issue 13's timings."""
+
+    #: Sim seconds of a round's push far from the goal (the leader's longest push step).
+    push_time: float = 3.0
+    #: Sim seconds of a round besides pushing and walking: advice, Ready, Begin, settling and
+    #: the next fresh estimate (0.7-1.0 s in the logs).
+    overhead: float = 1.0
+    #: Sim seconds of a walk to new contacts round the box (median 4-5 s in the logs).
+    move_time: float = 4.0
+    #: A contact within this fraction of the perimeter of the current one needs no walk (half
+    #: a β code: ~3 units on the paper's box, the world's contact tolerance).
+    tolerance: float = 0.5 / (1 << BETA_BITS)
+
+    def __post_init__(self) -> None:
+        _check(self.push_time > 0.0 and self.overhead >= 0.0 and self.move_time >= 0.0,
+               "push_time must be > 0, overhead and move_time >= 0")
+        _check(0.0 <= self.tolerance < 0.5, "tolerance must be in [0, 0.5)")
+
+
+@dataclass(frozen=True)
 class LearnerParams:
     """All of the learner's parameters."""
 
@@ -215,6 +239,7 @@ class LearnerParams:
     dynamics: DynamicsParams = field(default_factory=DynamicsParams)
     planner: PlannerParams = field(default_factory=PlannerParams)
     reach: ReachParams = field(default_factory=ReachParams)
+    formation: FormationParams = field(default_factory=FormationParams)
     #: The friction cone of a push: must match the world's (geometry's default).
     push_cone: float = DEFAULT_PUSH_CONE
 
@@ -230,7 +255,7 @@ class LearnerParams:
         """Build from :meth:`to_dict` output; missing keys take their defaults."""
         groups = {"ga": GAParams, "q": QParams, "arbiter": ArbiterParams,
                   "dynamics": DynamicsParams, "planner": PlannerParams,
-                  "reach": ReachParams}
+                  "reach": ReachParams, "formation": FormationParams}
         kwargs: dict[str, Any] = {k: groups[k](**v) for k, v in data.items() if k in groups}
         if "push_cone" in data:
             kwargs["push_cone"] = float(data["push_cone"])
