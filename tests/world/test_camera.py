@@ -98,7 +98,7 @@ def test_coverage_preserves_area_at_any_heading(theta: float) -> None:
 
 def reference_coverage(signed_distance: np.ndarray, scale: float) -> np.ndarray:
     """The documented coverage rule, quantised to 0..255."""
-    return np.rint(np.clip(0.5 - signed_distance * scale, 0.0, 1.0) * 255.0)
+    return np.asarray(np.rint(np.clip(0.5 - signed_distance * scale, 0.0, 1.0) * 255.0))
 
 
 def test_windowed_painting_matches_a_full_frame_reference() -> None:
