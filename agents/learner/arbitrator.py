@@ -12,7 +12,7 @@ when it was chosen, weighted ``count/(count + record_prior)``. So predictions ru
 results rule later. Last, each value is scaled by the share of its round spent pushing
 (``ga_factor``, ``rl_factor``: :func:`agents.learner.formation.round_factor`), relative to the
 larger of the two, so the values compare gain per second of round: a proposal that makes the
-robots walk to new contacts must gain about twice as much per push (issue 13: the walking, not
+robots walk to new contacts must gain 1.2 times as much per push (issue 13: the walking, not
 the pushing, took most of the time). The probabilities are a two-way softmax at a temperature
 proportional to the running mean |reward| (so the arbitrator is scale-free), clipped to
 [p_min, 1 - p_min] so that a source whose record went bad can come back. The choice is sampled

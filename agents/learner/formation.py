@@ -6,8 +6,9 @@ push of 1-3 s. The paper values a strategy by the reward of its push alone, so i
 changed formation nearly every round and the walking dominated the time to goal. Here a
 proposal's value is its predicted reward scaled by :func:`round_factor`, the share of the round
 that is pushing: ``push / (push + overhead + walk)``, with ``walk`` = ``move_time`` when any
-contact moves and 0 otherwise. A formation that must be walked to must then gain about twice as
-much per push to be worth it (with the defaults of :class:`params.FormationParams`).
+contact moves and 0 otherwise. With the defaults of :class:`params.FormationParams` a formation
+that must be walked to must gain 1.2 times as much per push as the current one (the walk is
+charged less than it takes, because the new formation also serves the next rounds).
 
 :func:`stay_genes` gives the GA's alternative to walking: the current contacts, each robot's push
 direction re-chosen for this round's goal direction (coordinate ascent over the 32 θ codes on

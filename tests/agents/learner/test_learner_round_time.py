@@ -57,8 +57,8 @@ BEHIND = (14 / 32, 16 / 32, 18 / 32)
 def test_a_walk_to_new_contacts_costs_a_share_of_the_round() -> None:
     stay, walk = formation.round_factor(False, FORMATION), formation.round_factor(True, FORMATION)
     assert 0.0 < walk < stay <= 1.0
-    # With the logged timings (3 s push, 1 s overhead, 4 s walk) a walk halves the push share.
-    assert walk / stay == pytest.approx(0.5)
+    # 3 s push and 1 s overhead; the walk charged 0.8 s: a new formation must gain 1.2x.
+    assert stay / walk == pytest.approx(1.2)
 
 
 def test_moved_matches_contacts_whichever_robot_stands_where() -> None:
