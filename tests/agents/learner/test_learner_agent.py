@@ -117,3 +117,37 @@ def test_the_strategy_parameter_fixes_the_choice_and_is_in_the_advice(tmp_path: 
         LearnerAgent(AgentOptions(kind="learner", id="learner", run="unit",
                                   params={"knowledge": str(tmp_path / "x.json"),
                                           "strategy": "magic"}))
+
+
+def test_the_learner_remembers_where_the_robots_stand_within_an_episode(tmp_path: Path) -> None:
+    path = tmp_path / "kb.json"
+    advice, _ = asyncio.run(ask(path, REQUEST))
+    # A round of the leader's own plan: nothing to learn, but the robots now stand there.
+    own = [m.Assignment(robot=r, theta=3.1, beta=b) for r, b in
+           zip(REQUEST.robots, (0.45, 0.5, 0.55), strict=True)]
+    exp = m.Experience(
+        term=1, round=1, source="leader", state=advice.state, assignments=own, reward=5.0,
+        next_state=advice.state, box_before=REQUEST.box, box_after=REQUEST.box,
+        goal=REQUEST.goal, duration=1.0)
+    _, agent = asyncio.run(ask(path, REQUEST, experience=exp))
+    assert agent.kb.formation == (0.45, 0.5, 0.55)
+    assert knowledge.load(path).formation == (0.45, 0.5, 0.55)
+    # A new episode starts with the robots nowhere known (a carried base keeps its knowledge).
+    options = AgentOptions(kind="learner", id="learner", run="unit", seed=7,
+                           params={"knowledge": str(path), "episode": "next"})
+    assert LearnerAgent(options).kb.formation == ()
+
+
+def test_setup_builds_the_lookup_tables_before_the_world_starts(tmp_path: Path) -> None:
+    # The first decision used to build them while the world ran on at --speed max (~5 s of sim
+    # time in a loaded run); setup runs before the liveliness token the world waits for.
+    from agents.learner import ga, qlearning
+    ga.tables.cache_clear()
+    qlearning.catalogue.cache_clear()
+    options = AgentOptions(kind="learner", id="learner", run="unit", seed=7,
+                           params={"knowledge": str(tmp_path / "kb.json")})
+    agent = LearnerAgent(options)
+    agent.attach(Bus(MemoryNetwork().transport(), "unit", "learner"))
+    asyncio.run(agent.setup())
+    assert ga.tables.cache_info().currsize >= 1 and qlearning.catalogue.cache_info().currsize >= 1
+    agent.bus.close()

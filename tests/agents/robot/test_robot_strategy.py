@@ -72,3 +72,10 @@ def test_the_push_step_counts_the_orientation_still_to_turn() -> None:
     at = Pose(x=100.0, y=100.0, theta=math.pi / 2 - 0.5)
     want = PARAMS.approach_fraction * PARAMS.orientation_weight * 0.5 / PARAMS.push_speed
     assert strategy.step_duration(at, turned, PARAMS) == pytest.approx(want)
+
+
+def test_a_waypoint_is_pushed_all_the_way_to() -> None:
+    waypoint = GoalPose(x=100.0, y=100.0)
+    at = Pose(x=70.0, y=100.0)
+    assert strategy.step_duration(at, waypoint, PARAMS, final=False) == pytest.approx(1.5)
+    assert strategy.step_duration(at, waypoint, PARAMS) == pytest.approx(1.2)  # the goal: 0.8
