@@ -144,10 +144,14 @@ def test_setup_builds_the_lookup_tables_before_the_world_starts(tmp_path: Path) 
     from agents.learner import ga, qlearning
     ga.tables.cache_clear()
     qlearning.catalogue.cache_clear()
-    options = AgentOptions(kind="learner", id="learner", run="unit", seed=7,
-                           params={"knowledge": str(tmp_path / "kb.json")})
-    agent = LearnerAgent(options)
-    agent.attach(Bus(MemoryNetwork().transport(), "unit", "learner"))
-    asyncio.run(agent.setup())
+
+    async def body() -> None:
+        options = AgentOptions(kind="learner", id="learner", run="unit", seed=7,
+                               params={"knowledge": str(tmp_path / "kb.json")})
+        agent = LearnerAgent(options)
+        agent.attach(Bus(MemoryNetwork().transport(), "unit", "learner"))
+        await agent.setup()
+        agent.bus.close()
+
+    asyncio.run(body())
     assert ga.tables.cache_info().currsize >= 1 and qlearning.catalogue.cache_info().currsize >= 1
-    agent.bus.close()
