@@ -139,11 +139,13 @@ def _clear_old_parts(out: Path) -> None:
 
 
 async def _settle(supervisor: Supervisor, monitor: EpisodeMonitor) -> None:
-    """Before stopping: every agent that is being restarted is back, and the learner has taken
-    in every experience (bounded by :data:`SETTLE_S`; a run that cannot settle still stops)."""
+    """Before stopping: every agent that is being restarted is back, none is still frozen by a
+    fault that will resume it (a frozen recorder would miss everyone's last words), and the
+    learner has taken in every experience (bounded by :data:`SETTLE_S`; a run that cannot
+    settle still stops)."""
     with contextlib.suppress(TimeoutError):
         async with asyncio.timeout(SETTLE_S):
-            await supervisor.until(lambda: not supervisor.restarting())
+            await supervisor.until(lambda: not supervisor.restarting() and not supervisor.frozen())
             await monitor.learned_everything()
 
 

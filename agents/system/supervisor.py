@@ -126,6 +126,8 @@ class Supervisor:
         self._stopping = False
         self._alive: set[str] = set()
         self._changed = asyncio.Event()
+        #: Agents this supervisor froze (SIGSTOP) and has not resumed yet.
+        self._frozen: set[str] = set()
 
     # --- start ---------------------------------------------------------------------------
 
@@ -342,6 +344,10 @@ class Supervisor:
         if pid is None:
             return False
         os.kill(pid, sig)
+        if sig == signal.SIGSTOP:
+            self._frozen.add(agent_id)
+        elif sig in (signal.SIGCONT, signal.SIGKILL):
+            self._frozen.discard(agent_id)
         if agent_id == "router":
             self._event(agent_id, "signalled", sig.name)
         else:  # a container's agents all get the signal: say so for each of them
@@ -381,6 +387,10 @@ class Supervisor:
             with contextlib.suppress(ProcessLookupError):
                 proc.kill()
             await proc.wait()
+
+    def frozen(self) -> list[str]:
+        """Agents frozen by :meth:`signal` (SIGSTOP) and not resumed yet, still running."""
+        return sorted(i for i in self._frozen if self.pid(i) is not None)
 
     def restarting(self) -> list[str]:
         """Agents on their way back: exited or started again, and not ready yet."""

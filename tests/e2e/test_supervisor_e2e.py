@@ -46,6 +46,26 @@ def test_restart_on_failure_after_sigkill(tmp_path: Path) -> None:
     asyncio.run(scenario())
 
 
+def test_an_agent_frozen_by_a_fault_is_frozen_until_resumed(tmp_path: Path) -> None:
+    """What the end of an episode waits for (a frozen recorder would miss the last words)."""
+    async def scenario() -> None:
+        sup = Supervisor(spec(AgentSpec("idle", "a", restart=RestartPolicy("never")),
+                              AgentSpec("idle", "b", restart=RestartPolicy("never"))), tmp_path)
+        try:
+            await sup.start()
+            assert sup.frozen() == []
+            assert sup.signal("a", signal.SIGSTOP)
+            assert sup.frozen() == ["a"]
+            assert sup.signal("a", signal.SIGCONT)
+            assert sup.frozen() == []
+            assert sup.signal("b", signal.SIGSTOP) and sup.signal("b", signal.SIGKILL)
+            assert sup.frozen() == []
+        finally:
+            await sup.stop()
+
+    asyncio.run(scenario())
+
+
 def test_never_policy_gives_up(tmp_path: Path) -> None:
     async def scenario() -> None:
         sup = Supervisor(spec(AgentSpec("idle", "a", restart=RestartPolicy("never"))), tmp_path)
