@@ -158,6 +158,40 @@ def test_per_agent_topics_need_an_id_and_filter_by_it() -> None:
     run(body())
 
 
+def test_publish_all_stamps_routes_and_sends_each_in_order() -> None:
+    async def body() -> None:
+        _, alice, bob = pair()
+        mine, everyone = Collector(), Collector()
+        bob.subscribe(DRIVE, mine, id="robot-2")
+        bob.subscribe(DRIVE, everyone)
+        alice.publish(READY, ready(0))  # sequence numbers go on across both ways of sending
+        sent = alice.publish_all(DRIVE, [(r, Drive(robot=r, tick=4, vx=1, vy=0))
+                                         for r in ("robot-1", "robot-2", "robot-3")])
+        received = await everyone.until(3)
+        assert received == sent
+        assert [d.header.seq for d in received] == [2, 3, 4]
+        assert [d.robot for d in received] == ["robot-1", "robot-2", "robot-3"]
+        await settle(bob)
+        assert [d.robot for d in mine.items] == ["robot-2"]
+        assert alice.statistics().topics[DRIVE.key(alice.run, "robot-1")].sent == 1
+
+    run(body())
+
+
+def test_publish_all_sends_nothing_if_one_message_is_of_the_wrong_model() -> None:
+    async def body() -> None:
+        _, alice, bob = pair()
+        everyone = Collector()
+        bob.subscribe(DRIVE, everyone)
+        good = Drive(robot="robot-1", tick=0, vx=0, vy=0)
+        with pytest.raises(TypeError, match="carries Drive"):
+            alice.publish_all(DRIVE, [("robot-1", good), ("robot-2", ready(1))])  # type: ignore[misc]
+        await settle(bob)
+        assert everyone.items == []
+
+    run(body())
+
+
 # --- subscribing -----------------------------------------------------------------------------
 
 
@@ -225,27 +259,32 @@ def test_a_handler_can_close_its_own_subscription() -> None:
 
 
 def test_a_burst_wakes_the_loop_once() -> None:
+    # Counted on both ways of scheduling a wake-up: the memory transport puts on the loop's own
+    # thread, where the inbox uses call_soon (zenoh's thread would use call_soon_threadsafe).
     async def body() -> None:
         _, alice, bob = pair()
         got = Collector()
         bob.subscribe(READY, got)
         loop = asyncio.get_running_loop()
         wakes = 0
-        original = loop.call_soon_threadsafe
+        originals = loop.call_soon, loop.call_soon_threadsafe
 
-        def counting(callback: Callable[[*Ts], object], *args: *Ts,
-                     context: Context | None = None) -> asyncio.Handle:
-            nonlocal wakes
-            wakes += 1
-            return original(callback, *args, context=context)
+        def counting(original: Callable[..., asyncio.Handle]) -> Callable[..., asyncio.Handle]:
+            def schedule(callback: Callable[[*Ts], object], *args: *Ts,
+                         context: Context | None = None) -> asyncio.Handle:
+                nonlocal wakes
+                wakes += getattr(callback, "__name__", "") == "_wake"
+                return original(callback, *args, context=context)
+            return schedule
 
-        loop.call_soon_threadsafe = counting  # type: ignore[method-assign]
+        loop.call_soon = counting(originals[0])  # type: ignore[method-assign, assignment]
+        loop.call_soon_threadsafe = counting(originals[1])  # type: ignore[method-assign, assignment]
         try:
             for i in range(100):
                 alice.publish(READY, ready(i))
             await got.until(100)
         finally:
-            loop.call_soon_threadsafe = original  # type: ignore[method-assign]
+            loop.call_soon, loop.call_soon_threadsafe = originals  # type: ignore[method-assign]
         assert wakes == 1
 
     run(body())
@@ -524,8 +563,9 @@ def test_a_closed_subscription_does_not_break_close_of_a_real_transport() -> Non
                 raise RuntimeError("undeclared twice")
 
     class OnceTransport(MemoryTransport):
-        def subscribe(self, keyexpr: str, callback: Callable[[str, bytes], None]) -> Once:
-            super().subscribe(keyexpr, callback)
+        def subscribe(self, keyexpr: str, callback: Callable[[str, bytes], None], *,
+                      remote_only: bool = False) -> Once:
+            super().subscribe(keyexpr, callback, remote_only=remote_only)
             return Once()
 
     async def body() -> None:
