@@ -110,14 +110,23 @@ def measure(args: argparse.Namespace) -> tuple[list[Figure], dict[str, str], dic
 
 
 def merged(parts: list[dict[str, Any]]) -> tuple[list[Figure], dict[str, str], dict[str, Any]]:
-    """Several results.json (of some benchmarks each) as one."""
-    figures = [Figure.from_dict(f) for part in parts for f in part["figures"]]
+    """Several results.json (of some benchmarks each) as one: a benchmark measured again in a
+    later part replaces its figures of the earlier ones (in its old place in the table)."""
+    by_benchmark: dict[str, list[Figure]] = {}
+    for part in parts:
+        got: dict[str, list[Figure]] = {}
+        for raw in part["figures"]:
+            figure = Figure.from_dict(raw)
+            got.setdefault(figure.benchmark, []).append(figure)
+        by_benchmark.update(got)
+    figures = [f for group in by_benchmark.values() for f in group]
     extras = {k: v for part in parts for k, v in part["extras"].items()}
     metas = [part["meta"] for part in parts]
+    spans = [str(m["date"]).split(" to ") for m in metas]
+    first, last = min(s[0] for s in spans), max(s[-1] for s in spans)
     meta = metas[-1] | {"load_min": min(m["load_min"] for m in metas),
                         "load_max": max(m["load_max"] for m in metas),
-                        "date": f"{min(m['date'] for m in metas)} to "
-                                f"{max(m['date'] for m in metas)}"}
+                        "date": first if first == last else f"{first} to {last}"}
     return figures, extras, meta
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from benchmarks.figures import layout_figures
+from benchmarks.figures import Figure, layout_figures
 
 
 def layout_round(peer: float, routed: float, two: float, rtt: tuple[float, float, float]
@@ -38,3 +38,22 @@ def test_a_routed_layout_slower_than_its_target_is_not_met() -> None:
 def test_a_run_without_layouts_says_so() -> None:
     (fig,) = layout_figures([], [])
     assert fig.value is None and "without layouts" in fig.note
+
+
+def test_a_benchmark_measured_again_replaces_its_earlier_figures() -> None:
+    from benchmarks.run_all import merged
+
+    def part(date: str, load: float, *figures: tuple[str, str, float]) -> dict[str, Any]:
+        return {"meta": {"date": date, "load_min": load, "load_max": load, "cpus": 2},
+                "extras": {},
+                "figures": [Figure(b, n, [v], "x").to_dict() for b, n, v in figures]}
+
+    figures, _, meta = merged([
+        part("2026-12-17 23:19 UTC to 2026-12-17 23:44 UTC", 6.0,
+             ("world", "fast", 1.0), ("bus", "ratio", 0.5)),
+        part("2026-12-21 19:07 UTC", 12.0, ("world", "fast", 2.0), ("world", "new", 3.0)),
+    ])
+    assert [(f.benchmark, f.name, f.values) for f in figures] == [
+        ("world", "fast", [2.0]), ("world", "new", [3.0]), ("bus", "ratio", [0.5])]
+    assert meta["date"] == "2026-12-17 23:19 UTC to 2026-12-21 19:07 UTC"
+    assert (meta["load_min"], meta["load_max"]) == (6.0, 12.0)
