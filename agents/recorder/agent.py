@@ -50,6 +50,12 @@ __all__ = ["DEFAULT_INBOX", "FLUSH_PERIOD_S", "Recorder"]
 
 #: How often the open chunk is closed and written (at most this much is lost to a SIGKILL).
 FLUSH_PERIOD_S = 0.5
+#: At shutdown the recorder goes on recording until nothing has arrived for this long: the
+#: supervisor stops it last, and what the others said last may still be on its way (behind a
+#: backlog, after the recorder was frozen) ...
+DRAIN_QUIET_S = 0.25
+#: ... but for no longer than this (the supervisor's grace before SIGKILL is 5 s).
+DRAIN_MAX_S = 2.0
 #: Samples buffered between zenoh's thread and the loop; a recorder would rather hold a burst
 #: than drop it, so far more than the bus default.
 DEFAULT_INBOX = 65536
@@ -126,8 +132,10 @@ class Recorder(Agent):
         await every(FLUSH_PERIOD_S, self.writer.flush, self.stopping)  # teardown writes the rest
 
     async def teardown(self) -> None:
-        """Stop listening, then finish the file (summary, index, footer). Idempotent."""
+        """Hear the last words, stop listening, then finish the file (summary, index, footer).
+        Idempotent."""
         if self._subscription is not None:
+            await self._drain()
             self._subscription.close()
         if self._writer is not None and not self._writer.finished:
             self._writer.finish({"dropped": str(self._dropped()),
@@ -145,6 +153,26 @@ class Recorder(Agent):
             "bytes": stats.written_bytes, "dropped": self._dropped(),
             "overflow": stats.overflow,
         }
+
+    async def _drain(self) -> None:
+        """Record until the traffic has been quiet for :data:`DRAIN_QUIET_S` (at most
+        :data:`DRAIN_MAX_S`)."""
+        began = last_change = time.monotonic()
+        seen = self._received()
+        while time.monotonic() - last_change < DRAIN_QUIET_S:
+            if time.monotonic() - began >= DRAIN_MAX_S:
+                return
+            # A poll: nothing announces that the others have said everything.
+            await asyncio.sleep(DRAIN_QUIET_S / 5)
+            if (now := self._received()) != seen:
+                seen, last_change = now, time.monotonic()
+
+    def _received(self) -> int:
+        """Samples the subscription has received so far."""
+        if self._subscription is None:
+            return 0
+        counters = self.bus.statistics().topics.get(self._subscription.keyexpr)
+        return counters.received if counters is not None else 0
 
     def _dropped(self) -> int:
         """Samples the subscription's inbox dropped because the loop fell behind."""
