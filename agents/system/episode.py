@@ -249,4 +249,5 @@ async def _follow(options: EpisodeOptions, supervisor: Supervisor, summary: Summ
         monitor.fail(supervisor.failure or "an agent failed")
         code = 1
     await _settle(supervisor, monitor)
+    monitor.record_strikes()
     return code

@@ -208,6 +208,11 @@ class EpisodeMonitor:
             out["recovery_s"] = round(after - r.wall_time, 4)
         return out
 
+    def record_strikes(self) -> None:
+        """Write the faults' records into the summary again (a freeze may end, and its resume
+        be recorded, after the episode itself has ended)."""
+        self.summary.strikes = [self._strike(i) for i in self._injectors]
+
     def fail(self, reason: str) -> None:
         """End the episode as failed (an agent is gone, or the user interrupted)."""
         if not self.finished.is_set():
@@ -215,7 +220,7 @@ class EpisodeMonitor:
 
     def _finish(self, success: bool, reason: str) -> None:
         self.health.stop()
-        self.summary.strikes = [self._strike(i) for i in self._injectors]
+        self.record_strikes()
         self.summary.success = success
         self.summary.reason = reason
         self.summary.wall_time = round(time.monotonic() - self._started, 3)
