@@ -301,6 +301,10 @@ class StrategyRequest(Message):
     #: Consecutive rounds the box has barely moved (Kube & Zhang's stagnation): > 0 asks the
     #: learner for a different strategy than the last one.
     stagnant: Count = 0
+    #: The round of the last Experience this leader sent in this term (0: none yet). A round
+    #: that failed (Blocked, assemble timeout) sends none, so the learner must not wait for
+    #: round - 1's; ``None`` (a leader that does not say) makes it wait for round - 1's.
+    last_experience: Count | None = None
 
 
 class Advice(Message):

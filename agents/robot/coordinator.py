@@ -117,6 +117,9 @@ class Coordinator:
         self._last: Command | None = None
         self._unresponsive = False
         self._speed: float | None = None  # the box's speed under the last push (units/s)
+        # The round of the last Experience sent in this term (0: none): the learner waits for
+        # that one before it answers, not for round - 1's, which a failed round never sends.
+        self._experienced = 0
 
     @property
     def round(self) -> int:
@@ -253,7 +256,8 @@ class Coordinator:
         r.asked_at, r.attempts = self._clock(), r.attempts + 1
         self._send(StrategyRequest(term=self.term, round=r.number, leader=self.me,
                                    robots=self._team(), box=obs.box, goal=r.goal,
-                                   obstacles=list(obs.obstacles), stagnant=self.stagnant))
+                                   obstacles=list(obs.obstacles), stagnant=self.stagnant,
+                                   last_experience=self._experienced))
 
     def _ask_again(self) -> None:
         attempts = 1 if self._unresponsive else self._p.behaviour.advice_attempts
@@ -314,6 +318,7 @@ class Coordinator:
             next_state=strategy.alpha_bin(strategy.alpha(obs.box, goal_now), b.alpha_bins),
             box_before=r.before, box_after=obs.box, goal=r.goal, duration=r.duration,
             rejected=[b % 1.0 for b in r.rejected]))
+        self._experienced = r.number
         self._settled.append((obs.box.x, obs.box.y))
         if r.duration > 0.0:
             self._speed = math.hypot(obs.box.x - r.before.x, obs.box.y - r.before.y) / r.duration

@@ -28,7 +28,8 @@ EXAMPLES: dict[str, m.Message] = {
     "BoxFound": m.BoxFound(robot="robot-2", box=POSE, found_at=4.5),
     "Leader": m.Leader(term=2, leader="robot-2", box=POSE, found_at=4.5),
     "StrategyRequest": m.StrategyRequest(
-        term=1, round=0, leader="robot-1", robots=["robot-1"], box=POSE, goal=GOAL
+        term=1, round=0, leader="robot-1", robots=["robot-1"], box=POSE, goal=GOAL,
+        last_experience=0,
     ),
     "Advice": m.Advice(
         term=1, round=0, subgoal=GOAL, alpha=0.3, state=2,

@@ -140,6 +140,32 @@ def test_blocked_replans_with_a_new_round() -> None:
     run(body)
 
 
+def test_each_request_names_the_last_round_whose_experience_was_sent() -> None:
+    # A failed round sends no Experience: the learner must not wait for it (it used to wait
+    # a wall second for round - 1's, while a world at --speed max ran on).
+    async def body(bench: Bench) -> None:
+        await make_leader(bench)
+        bench.world_state(BOX)
+        first = await bench.got(m.StrategyRequest).next()
+        assert (first.round, first.last_experience) == (1, 0)
+        bench.send("learner", t.ADVICE, advice(first.term, first.round, PLAN, "ga"))
+        cmd = await bench.got(m.Command).next()
+        await all_ready(bench, cmd)
+        await push_and_settle(bench, m.Pose(x=215.0, y=200.0))
+        second = await bench.got(m.StrategyRequest).next()
+        assert (second.round, second.last_experience) == (2, 1)
+        bench.send("learner", t.ADVICE, advice(second.term, second.round, PLAN, "ga"))
+        cmd = await bench.got(m.Command).next()
+        bench.send("robot-2", t.BLOCKED, m.Blocked(term=1, round=cmd.round, robot="robot-2"))
+        await until(lambda: bench.agent.state == "lead:observe")
+        await bench.sense(box=BOX)
+        bench.world_state(BOX)
+        third = await bench.got(m.StrategyRequest).next()
+        assert (third.round, third.last_experience) == (3, 1)
+
+    run(body)
+
+
 @pytest.mark.parametrize(("after", "sign"), [(m.Pose(x=215.0, y=200.0), 1.0),
                                              (m.Pose(x=190.0, y=200.0), -1.0)])
 def test_experience_rewards_getting_closer(after: m.Pose, sign: float) -> None:
