@@ -74,6 +74,11 @@ REMEMBERED_DECISIONS = 64
 EXPERIENCE_WAIT_S = 1.0
 
 
+def _awaited(req: m.StrategyRequest) -> int:
+    """The round whose Experience should be learned before ``req`` is answered."""
+    return req.round - 1 if req.last_experience is None else req.last_experience
+
+
 def task_state(req: m.StrategyRequest, scenario: Scenario) -> TaskState:
     """The learner's view of a request."""
     s = scenario
@@ -230,10 +235,14 @@ class LearnerAgent(Agent):
                 "refused": self.refused, "fenced": self.fenced}
 
     def _on_request(self, req: m.StrategyRequest) -> None:
-        previous = (req.term, req.round - 1)
+        # The round whose Experience the leader sent last (a leader that does not say: r-1).
+        # Not r-1 itself when it says: a failed round (Blocked, assemble timeout) sends no
+        # Experience, and waiting EXPERIENCE_WAIT_S wall for it cost a team at --speed max
+        # ~19 s of sim time per failed round (issue 13, obstacles seed 2).
+        previous = (req.term, _awaited(req))
         if previous in self._decisions and previous not in self._heard:
-            # The leader sends round r-1's Experience before round r's request, but zenoh hands
-            # each subscription's samples over on its own thread, so they may arrive swapped:
+            # The leader sends that Experience before this request, but zenoh hands each
+            # subscription's samples over on its own thread, so they may arrive swapped:
             # answer once that experience is in (or after EXPERIENCE_WAIT_S without it), so the
             # advice never depends on which thread won. (Replay relies on this.)
             if self._release is not None:  # a newer request supersedes the one waiting
@@ -275,7 +284,7 @@ class LearnerAgent(Agent):
     def _remember(self, req: m.StrategyRequest, decision: Decision) -> None:
         self._decisions[(req.term, req.round)] = Pending(
             req, (decision.subgoal[0], decision.subgoal[1]), decision.state_bin, decision.action,
-            tuple(decision.ga.genes))
+            tuple(decision.ga.genes), decision.arbitration.estimate)
         while len(self._decisions) > REMEMBERED_DECISIONS:
             self._decisions.popitem(last=False)
         save_pending(self._decisions, self.kb_path)  # before the Advice leaves
@@ -286,7 +295,7 @@ class LearnerAgent(Agent):
             self._heard.popitem(last=False)
         self._learn(exp)
         waiting = self._deferred
-        if waiting is not None and (waiting.term, waiting.round - 1) == (exp.term, exp.round):
+        if waiting is not None and (waiting.term, _awaited(waiting)) == (exp.term, exp.round):
             self._answer_deferred()
 
     def _learn(self, exp: m.Experience) -> None:
@@ -342,6 +351,7 @@ class LearnerAgent(Agent):
             state_bin=pending.state_bin, action=pending.action, chosen=chosen, reward=r,
             next_state_bin=situate(next_state, self.params)[2], done=reached, observation=obs,
             genes=pending.genes if chosen == "ga" else (),
+            estimate=pending.estimate,
         )
 
 

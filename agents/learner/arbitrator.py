@@ -7,9 +7,14 @@ Each source gets a value on the scale of one round's reward (arena units):
   a steady reward r gives Q = r/(1 - gamma)), trusted by visit count: with ``n`` visits the
   weight is ``n/(n + visit_prior)`` and the rest is the model's prediction of the RL proposal.
 
-Then each value is blended with the source's own record, the running mean of the rewards realised
-when it was chosen, weighted ``count/(count + record_prior)``. So predictions rule at first and
-results rule later. Last, each value is scaled by the share of its round spent pushing
+Then each value is corrected by the source's own record: the running mean of how far the
+realised reward of its rounds fell from the estimate it was chosen on (the residual), weighted
+``count/(count + record_prior)``. So a source whose estimates run high is marked down by what they
+overshoot, and the choice still follows this round's estimates. (Until issue 13's obstacle runs
+the record was the mean *reward* of the source's rounds, blended in: after a few rounds half of
+each value was which source had happened to be chosen on the easy rounds, long pushes in open
+floor rather than short ones round a corner, and the hybrid took ~2 rounds more than either
+source alone.) Last, each value is scaled by the share of its round spent pushing
 (``ga_factor``, ``rl_factor``: :func:`agents.learner.formation.round_factor`), relative to the
 larger of the two, so the values compare gain per second of round: a proposal that makes the
 robots walk to new contacts must gain 1.2 times as much per push (issue 13: the walking, not
@@ -44,7 +49,7 @@ Source = Literal["ga", "rl"]
 
 @dataclass(frozen=True)
 class SourceStats:
-    """Rewards realised in the rounds where one source was chosen."""
+    """A running mean over rounds: a source's residuals (realised - estimate), or |reward|."""
 
     count: int = 0
     mean: float = 0.0
@@ -63,13 +68,17 @@ class ArbiterStats:
     rl: SourceStats = SourceStats()
     scale: SourceStats = SourceStats()  #: running mean of |reward| over all rounds
 
-    def updated(self, chosen: Source, r: float, params: ArbiterParams) -> ArbiterStats:
-        """After a round: the chosen source's record and the scale take the realised reward."""
+    def updated(self, chosen: Source, r: float, params: ArbiterParams,
+                estimate: float | None = None) -> ArbiterStats:
+        """After a round: the scale takes the realised reward ``r``; the chosen source's record
+        takes ``r - estimate`` (what its value was before the record), when that is known."""
         rate = params.stats_rate
         scale = self.scale.updated(abs(r), rate)
+        if estimate is None:
+            return ArbiterStats(self.ga, self.rl, scale)
         if chosen == "ga":
-            return ArbiterStats(self.ga.updated(r, rate), self.rl, scale)
-        return ArbiterStats(self.ga, self.rl.updated(r, rate), scale)
+            return ArbiterStats(self.ga.updated(r - estimate, rate), self.rl, scale)
+        return ArbiterStats(self.ga, self.rl.updated(r - estimate, rate), scale)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ArbiterStats:
@@ -108,6 +117,13 @@ class Arbitration:
     inputs: ArbiterInputs
     temperature: float = 1.0  #: of the softmax, in reward units
     forced: bool = False  #: one value predicted a gain, the other a loss: no draw against it
+    ga_estimate: float = 0.0  #: the GA's estimate before its record (the residual's base)
+    rl_estimate: float = 0.0  #: the RL's (Q trusted by visits, else the prediction)
+
+    @property
+    def estimate(self) -> float:
+        """The chosen source's estimate: what its realised reward is compared with."""
+        return self.ga_estimate if self.choice == "ga" else self.rl_estimate
 
 
 def arbitrate(inputs: ArbiterInputs, params: ArbiterParams, rng: np.random.Generator
@@ -122,6 +138,7 @@ def arbitrate(inputs: ArbiterInputs, params: ArbiterParams, rng: np.random.Gener
                                                      params.record_prior)
     rl_value = inputs.rl_factor / top * _with_record(rl_estimate, inputs.stats.rl,
                                                      params.record_prior)
+    estimates = {"ga_estimate": inputs.ga_predicted, "rl_estimate": rl_estimate}
     temperature = params.temperature * max(inputs.stats.scale.mean, params.scale_floor)
     z = max(-50.0, min(50.0, (ga_value - rl_value) / temperature))  # exp() must not overflow
     p_ga = min(max(1.0 / (1.0 + math.exp(-z)), params.p_min), 1.0 - params.p_min)
@@ -130,7 +147,8 @@ def arbitrate(inputs: ArbiterInputs, params: ArbiterParams, rng: np.random.Gener
         p_ga = 1.0 if ga_value > 0.0 else 0.0
     u = float(rng.random())  # drawn always, so the stream stays aligned
     choice: Source = "ga" if u < p_ga else "rl"
-    return Arbitration(p_ga, 1.0 - p_ga, choice, ga_value, rl_value, inputs, temperature, forced)
+    return Arbitration(p_ga, 1.0 - p_ga, choice, ga_value, rl_value, inputs, temperature, forced,
+                       **estimates)
 
 
 def fixed(source: Source, inputs: ArbiterInputs, params: ArbiterParams) -> Arbitration:
@@ -138,10 +156,10 @@ def fixed(source: Source, inputs: ArbiterInputs, params: ArbiterParams) -> Arbit
     arb = arbitrate(inputs, params, np.random.default_rng(0))
     p_ga = 1.0 if source == "ga" else 0.0
     return Arbitration(p_ga, 1.0 - p_ga, source, arb.ga_value, arb.rl_value, inputs,
-                       arb.temperature, True)
+                       arb.temperature, True, arb.ga_estimate, arb.rl_estimate)
 
 
 def _with_record(estimate: float, record: SourceStats, prior: float) -> float:
-    """Blend an estimate with realised results: the record's weight grows with its count."""
+    """Correct an estimate by the source's mean residual, trusted as its count grows."""
     w = record.count / (record.count + prior)
-    return w * record.mean + (1.0 - w) * estimate
+    return estimate + w * record.mean

@@ -45,7 +45,8 @@ log = logging.getLogger(__name__)
 DIR_FSYNC_FAILURES: Counter[str] = Counter()
 
 #: Bump when the file layout changes; older files are then refused by name, not misread.
-FORMAT_VERSION = 1
+#: 2: the arbitrator's records hold residuals (realised - estimate), not rewards.
+FORMAT_VERSION = 2
 
 
 def experience_id(term: int, round: int) -> str:

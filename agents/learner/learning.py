@@ -53,7 +53,7 @@ def learn(kb: KnowledgeBase, experience: RoundReport, params: LearnerParams) -> 
         elif elites.get(e.state_bin) == e.genes:
             del elites[e.state_bin]  # it stopped paying: do not seed with it again
     return replace(kb, q=q, visits=visits, dynamics=model,
-                   arbiter=kb.arbiter.updated(e.chosen, r, params.arbiter),
+                   arbiter=kb.arbiter.updated(e.chosen, r, params.arbiter, e.estimate),
                    rounds=kb.rounds + 1, elites=elites)
 
 

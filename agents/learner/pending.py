@@ -37,11 +37,15 @@ class Pending:
     action: int | None
     #: The GA proposal's chromosome (the knowledge base keeps those that paid off).
     genes: tuple[int, ...] = ()
+    #: The chosen source's estimate (``Arbitration.estimate``): the arbitrator's record learns
+    #: how far the round's reward fell from it.
+    estimate: float | None = None
 
     def to_dict(self) -> dict[str, object]:
         """Plain JSON-able data."""
         return {"request": self.request.model_dump(mode="json"), "subgoal": list(self.subgoal),
-                "state_bin": self.state_bin, "action": self.action, "genes": list(self.genes)}
+                "state_bin": self.state_bin, "action": self.action, "genes": list(self.genes),
+                "estimate": self.estimate}
 
     @classmethod
     def from_dict(cls, data: dict[str, object]) -> Pending:
@@ -55,8 +59,12 @@ class Pending:
         genes = data.get("genes", [])
         if not (isinstance(genes, list) and all(isinstance(g, int) for g in genes)):
             raise TypeError("genes must be a list of integers")
+        estimate = data.get("estimate")
+        if not (estimate is None or isinstance(estimate, (int, float))):
+            raise TypeError("estimate must be a number or null")
         return cls(StrategyRequest.model_validate(data["request"]),
-                   (float(subgoal[0]), float(subgoal[1])), state_bin, action, tuple(genes))
+                   (float(subgoal[0]), float(subgoal[1])), state_bin, action, tuple(genes),
+                   None if estimate is None else float(estimate))
 
 
 def pending_path(knowledge: Path) -> Path:

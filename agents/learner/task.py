@@ -160,6 +160,9 @@ class RoundReport:
     done: bool = False  #: the goal was reached: no bootstrap from the next state
     observation: PushResponse | None = None  #: for the dynamic model
     genes: tuple[int, ...] = ()  #: the GA formation executed (``GAProposal.genes``), if GA
+    #: The chosen source's estimate at decision time (``Arbitration.estimate``): its record
+    #: learns the residual. None (not known) leaves the records as they are.
+    estimate: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able copy."""
@@ -176,7 +179,8 @@ class RoundReport:
                    float(data["reward"]), int(data["next_state_bin"]),
                    bool(data.get("done", False)),
                    None if obs is None else PushResponse.from_dict(obs),
-                   tuple(int(g) for g in data.get("genes", ())))
+                   tuple(int(g) for g in data.get("genes", ())),
+                   None if data.get("estimate") is None else float(data["estimate"]))
 
 
 def require(condition: bool, message: str) -> None:

@@ -25,6 +25,7 @@ from agents.learner.decide import (
     learn,
     learn_rejection,
     situate,
+    stood,
 )
 from agents.learner.dynamics import PushResponse
 from agents.learner.knowledge import KnowledgeBase
@@ -88,6 +89,9 @@ def run_headless(resolved: ResolvedScenario, kb: KnowledgeBase, params: LearnerP
             continue
         duration = strategy.step_duration(before, _goal(team), p.behaviour)
         _push(team, pushes, duration)
+        # Where the robots now stand, as the learner agent takes it from every Experience (the
+        # leader's own rounds too): the next decision counts a walk away from here.
+        kb = stood(kb, [a.beta for a in pushes])
         after = _box(team)
         settled.append((after.x, after.y))
         r = strategy.reward(before, after, _goal(team), p.behaviour.orientation_weight)
@@ -207,4 +211,4 @@ def _experience(team: _Team, state: TaskState, d: Decision, before: m.Pose, afte
     nxt = replace(state, box=b1, goal=(goal.x, goal.y), goal_theta=goal.theta)
     reached = team.world.snapshot().complete
     return RoundReport(d.state_bin, d.action, d.choice, r, situate(nxt, params)[2], reached, obs,
-                      d.ga.genes if d.choice == "ga" else ())
+                      d.ga.genes if d.choice == "ga" else (), d.arbitration.estimate)

@@ -15,6 +15,7 @@ from protocol import messages as m
 from protocol import topics as t
 from protocol.bus.bus import Bus
 from protocol.bus.transport import MemoryNetwork
+from tests.agents.robot.robot_harness import until
 
 REQUEST = m.StrategyRequest(
     term=1, round=1, leader="robot-1", robots=["robot-1", "robot-2", "robot-3"],
@@ -155,3 +156,56 @@ def test_setup_builds_the_lookup_tables_before_the_world_starts(tmp_path: Path) 
 
     asyncio.run(body())
     assert ga.tables.cache_info().currsize >= 1 and qlearning.catalogue.cache_info().currsize >= 1
+
+
+def test_a_request_after_a_failed_round_is_answered_without_waiting_for_its_experience(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Round 1 is answered; round 2 failed (Blocked: no Experience); round 3's request says the
+    # last Experience sent was round 1's, which is in. The learner used to wait for round 2's
+    # (EXPERIENCE_WAIT_S wall, made endless here), while a world at --speed max ran on.
+    from agents.learner import agent as learner_agent
+    monkeypatch.setattr(learner_agent, "EXPERIENCE_WAIT_S", 3600.0)
+
+    async def body() -> None:
+        net = MemoryNetwork()
+        agent = LearnerAgent(AgentOptions(kind="learner", id="learner", run="unit", seed=7,
+                                          params={"knowledge": str(tmp_path / "kb.json")}))
+        agent.attach(Bus(net.transport(), "unit", "learner"))
+        await agent.setup()
+        leader = Bus(net.transport(), "unit", "robot-1")
+        got: asyncio.Queue[m.Advice] = asyncio.Queue()
+        leader.subscribe(t.ADVICE, got.put_nowait)
+
+        def request(n: int, last: int | None) -> m.StrategyRequest:
+            return REQUEST.model_copy(update={"round": n, "last_experience": last})
+
+        def experience(advice: m.Advice) -> m.Experience:
+            return m.Experience(
+                term=1, round=advice.round, source=advice.choice, state=advice.state,
+                assignments=advice.assignments, reward=8.0, next_state=advice.state,
+                box_before=REQUEST.box, box_after=m.Pose(x=206.0, y=196.0, theta=0.3),
+                goal=REQUEST.goal, duration=1.0)
+
+        leader.publish(t.STRATEGY_REQUEST, request(1, 0))
+        first = await asyncio.wait_for(got.get(), 30)
+        leader.publish(t.EXPERIENCE, experience(first))
+        await asyncio.wait_for(agent.learned_one.wait(), 30)
+        leader.publish(t.STRATEGY_REQUEST, request(2, 1))
+        second = await asyncio.wait_for(got.get(), 30)
+        assert second.round == 2  # round 2 is never finished: no Experience of it comes
+        leader.publish(t.STRATEGY_REQUEST, request(3, 1))
+        third = await asyncio.wait_for(got.get(), 30)
+        assert third.round == 3
+        # A request naming an Experience that is on its way still waits for it (the two
+        # subscriptions' samples may arrive swapped), and is answered once it is in.
+        leader.publish(t.STRATEGY_REQUEST, request(4, 3))
+        await until(lambda: agent._deferred is not None)
+        assert got.empty()
+        leader.publish(t.EXPERIENCE, experience(third))
+        fourth = await asyncio.wait_for(got.get(), 30)
+        assert fourth.round == 4 and agent.learned == 2
+        leader.close()
+        agent.bus.close()
+
+    asyncio.run(body())
+

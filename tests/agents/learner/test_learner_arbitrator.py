@@ -54,16 +54,36 @@ def test_better_prediction_gets_more_probability() -> None:
     assert p_ga(inputs(ga=2.0, rl=1.0)) > 0.5 > p_ga(inputs(ga=1.0, rl=2.0))
 
 
-def test_shifts_toward_the_source_with_better_realised_rewards() -> None:
+def test_shifts_toward_the_source_whose_estimates_hold_up() -> None:
+    # Both estimate 1.0 per round; GA's rounds realise 5.0, RL's -1.0: GA's estimates run low.
     stats = ArbiterStats()
     before = p_ga(inputs(stats=stats))
     for _ in range(30):
-        stats = stats.updated("ga", 5.0, PARAMS).updated("rl", -1.0, PARAMS)
+        stats = stats.updated("ga", 5.0, PARAMS, 1.0).updated("rl", -1.0, PARAMS, 1.0)
+    assert stats.ga.mean == pytest.approx(4.0) and stats.rl.mean == pytest.approx(-2.0)
     assert p_ga(inputs(stats=stats)) > before + 0.2
     flipped = ArbiterStats()
     for _ in range(30):
-        flipped = flipped.updated("ga", -1.0, PARAMS).updated("rl", 5.0, PARAMS)
+        flipped = flipped.updated("ga", -1.0, PARAMS, 1.0).updated("rl", 5.0, PARAMS, 1.0)
     assert p_ga(inputs(stats=flipped)) < before - 0.2
+
+
+def test_a_record_of_easy_rounds_does_not_outvote_this_rounds_estimates() -> None:
+    # GA was chosen on long open-floor pushes (estimate 30, realised 30), RL on short ones
+    # round a corner (estimate 5, realised 5): both estimated exactly. Now RL's proposal is
+    # estimated at 20 and GA's at 10; the record of mean rewards (30 against 5) used to pick GA.
+    stats = ArbiterStats()
+    for _ in range(20):
+        stats = stats.updated("ga", 30.0, PARAMS, 30.0).updated("rl", 5.0, PARAMS, 5.0)
+    assert p_ga(inputs(ga=10.0, rl=20.0, stats=stats)) < 0.1
+    a = arbitrate(inputs(ga=10.0, rl=20.0, stats=stats), PARAMS, np.random.default_rng(0))
+    assert (a.ga_estimate, a.rl_estimate) == (10.0, 20.0)
+    assert a.estimate == (a.ga_estimate if a.choice == "ga" else a.rl_estimate)
+
+
+def test_a_round_without_an_estimate_moves_only_the_scale() -> None:
+    stats = ArbiterStats().updated("ga", 7.0, PARAMS)
+    assert stats.ga.count == 0 and stats.rl.count == 0 and stats.scale.mean == 7.0
 
 
 def test_q_counts_only_once_it_has_visits() -> None:
@@ -86,7 +106,7 @@ def test_stats_running_means() -> None:
         s = s.updated(r, 0.1)
     assert s == SourceStats(3, 2.0)  # exact mean while 1/n > rate
     fast = dataclasses.replace(PARAMS, stats_rate=1.0)
-    st = ArbiterStats().updated("ga", 4.0, fast).updated("ga", -2.0, fast)
+    st = ArbiterStats().updated("ga", 4.0, fast, 1.0).updated("ga", -2.0, fast, 0.0)
     assert st.ga == SourceStats(2, -2.0) and st.rl == SourceStats() and st.scale.mean == 2.0
     assert ArbiterStats.from_dict({"ga": {"count": 2, "mean": -2.0}, "rl": {"count": 0, "mean": 0},
                                    "scale": {"count": 2, "mean": 2.0}}) == st

@@ -79,11 +79,14 @@ def test_learn_updates_every_part_and_leaves_the_old_base_alone() -> None:
     kb = KnowledgeBase.fresh(PARAMS)
     d = decide(state(), kb, PARAMS, 0)
     obs = PushResponse((100.0, 0.0), 5.0, 1.0, (8.0, 0.5), 0.01, (60.0, 40.0))
-    exp = RoundReport(d.state_bin, d.action, d.choice, 4.0, d.state_bin, False, obs)
+    exp = RoundReport(d.state_bin, d.action, d.choice, 4.0, d.state_bin, False, obs,
+                      estimate=d.arbitration.estimate)
     kb2 = learn(kb, exp, PARAMS)
     assert kb2.q[d.state_bin, d.action] != 0 and kb2.visits.sum() == 1 and kb2.rounds == 1
     assert kb2.dynamics.observations == 1
     assert getattr(kb2.arbiter, d.choice).count == 1
+    # The record holds the residual of the reward per second of push against the estimate.
+    assert getattr(kb2.arbiter, d.choice).mean == pytest.approx(4.0 - d.arbitration.estimate)
     assert kb.visits.sum() == 0 and kb.rounds == 0  # immutable
     assert RoundReport.from_dict(exp.to_dict()) == exp
     with pytest.raises(ValueError, match="action"):

@@ -51,10 +51,10 @@ def test_missing_file_gives_a_fresh_base(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(("content", "problem"), [
     ("{not json", "cannot read"),
-    ('{"version": 1, "q": [[0', "cannot read"),  # truncated
+    ('{"version": 2, "q": [[0', "cannot read"),  # truncated
     ("[1, 2]", "expected a JSON object"),
     ('{"version": 99}', "format version 99"),
-    ('{"version": 1, "n_bins": 16}', "missing key"),
+    ('{"version": 2, "n_bins": 16}', "missing key"),
 ])
 def test_corrupt_file_is_an_error_naming_the_file(tmp_path: Path, content: str,
                                                   problem: str) -> None:

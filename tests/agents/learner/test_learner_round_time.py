@@ -134,7 +134,7 @@ def test_the_arbitrator_marks_down_the_proposal_that_walks() -> None:
 
 def _report(reward: float, duration: float) -> RoundReport:
     obs = PushResponse((9900.0, 0.0), 0.0, duration, (reward, 0.0), 0.0, SIZE)
-    return RoundReport(0, 0, "rl", reward, 0, observation=obs)
+    return RoundReport(0, 0, "rl", reward, 0, observation=obs, estimate=12.0)
 
 
 def test_rewards_are_learned_per_second_of_push() -> None:
@@ -142,7 +142,8 @@ def test_rewards_are_learned_per_second_of_push() -> None:
     long = learn(KnowledgeBase.fresh(PARAMS), _report(60.0, 3.0), PARAMS)
     short = learn(KnowledgeBase.fresh(PARAMS), _report(20.0, 1.0), PARAMS)
     assert long.q[0, 0] == pytest.approx(short.q[0, 0])
-    assert long.arbiter.rl.mean == pytest.approx(short.arbiter.rl.mean) == pytest.approx(20.0)
+    # The record: 20 per second realised against an estimate of 12 per second.
+    assert long.arbiter.rl.mean == pytest.approx(short.arbiter.rl.mean) == pytest.approx(8.0)
 
 
 # --- decide.py split ---------------------------------------------------------------------------
