@@ -5,10 +5,14 @@ contacts change, the walk round the box to the new ones: 4-6 s in issue 13's log
 push of 1-3 s. The paper values a strategy by the reward of its push alone, so its learner
 changed formation nearly every round and the walking dominated the time to goal. Here a
 proposal's value is its predicted reward scaled by :func:`round_factor`, the share of the round
-that is pushing: ``push / (push + overhead + walk)``, with ``walk`` = ``move_time`` when any
-contact moves and 0 otherwise. With the defaults of :class:`params.FormationParams` a formation
-that must be walked to must gain 1.2 times as much per push as the current one (the walk is
-charged less than it takes, because the new formation also serves the next rounds).
+that is pushing: ``push / (push + overhead + walk)``, with ``walk`` = ``move_time`` times the
+share of the longest walk (:func:`walk`: the robot that goes furthest round the perimeter, as a
+share of half of it; 0 when every contact stays). A formation half the box away must gain 1.4
+times as much per push as the current one, one a few contacts along only a little more (the
+walk is charged less than it takes, because the new formation also serves the next rounds).
+Until issue 13's obstacle runs every walk was charged alike: the learner then took a formation
+on the far side as readily as one next door, and on ``obstacles`` the hybrid walked 21 s per
+episode against the GA's 16 s (headless, 30 seeds); charged by distance, 13 s less walking.
 
 :func:`stay_genes` gives the GA's alternative to walking: the current contacts, each robot's push
 direction re-chosen for this round's goal direction (coordinate ascent over the 32 θ codes on
@@ -27,7 +31,7 @@ from numpy.typing import NDArray
 from agents.learner import ga
 from agents.learner.params import BETA_BITS, FormationParams, GAParams
 
-__all__ = ["codes_of", "moved", "round_factor", "stay_genes"]
+__all__ = ["codes_of", "moved", "round_factor", "stay_genes", "walk"]
 
 #: Up to this many robots ``moved`` matches contacts exactly (n! orders); beyond, by sorting.
 _EXACT = 6
@@ -44,28 +48,37 @@ def codes_of(betas: Sequence[float], n_robots: int) -> tuple[int, ...] | None:
     return codes if len(set(codes)) == len(codes) else None
 
 
-def moved(current: Sequence[float], betas: Sequence[float], params: FormationParams) -> bool:
-    """True when some robot must walk: no matching of ``betas`` onto the ``current`` contacts
-    keeps every contact within ``params.tolerance`` (a fraction of the perimeter). The robots
-    are interchangeable (the leader matches them to contacts), so any matching will do."""
+def walk(current: Sequence[float], betas: Sequence[float], params: FormationParams) -> float:
+    """How far the robots must walk to stand at ``betas``: the longest walk round the perimeter
+    under the best matching of ``betas`` onto the ``current`` contacts, as a share of half the
+    perimeter (the furthest a contact can be). 0 when every contact is within
+    ``params.tolerance`` of one; 1 when nothing is known of where they stand. The robots are
+    interchangeable (the leader matches them to contacts), so the best matching counts."""
     if not current or len(current) != len(betas):
-        return True
+        return 1.0
 
     def gap(a: float, b: float) -> float:
         d = abs(a - b) % 1.0
         return min(d, 1.0 - d)
 
     if len(betas) <= _EXACT:
-        return all(max(gap(c, b) for c, b in zip(current, order, strict=True)) > params.tolerance
-                   for order in itertools.permutations(betas))
-    return any(gap(c, b) > params.tolerance
-               for c, b in zip(sorted(current), sorted(betas), strict=True))
+        longest = min(max(gap(c, b) for c, b in zip(current, order, strict=True))
+                      for order in itertools.permutations(betas))
+    else:
+        longest = max(gap(c, b) for c, b in zip(sorted(current), sorted(betas), strict=True))
+    return 0.0 if longest <= params.tolerance else min(1.0, 2.0 * longest)
 
 
-def round_factor(walks: bool, params: FormationParams) -> float:
-    """The share of the round spent pushing, with or without a walk to new contacts."""
+def moved(current: Sequence[float], betas: Sequence[float], params: FormationParams) -> bool:
+    """True when some robot must walk (:func:`walk` is above zero)."""
+    return walk(current, betas, params) > 0.0
+
+
+def round_factor(walk_share: float, params: FormationParams) -> float:
+    """The share of the round spent pushing, after a walk of ``walk_share`` (see :func:`walk`;
+    ``False``/``True`` count as none and the longest)."""
     push = params.push_time
-    return push / (push + params.overhead + (params.move_time if walks else 0.0))
+    return push / (push + params.overhead + params.move_time * float(walk_share))
 
 
 def stay_genes(t: ga.Tables, lut: NDArray[np.float64], beta_codes: Sequence[int],

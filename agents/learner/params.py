@@ -217,12 +217,14 @@ class FormationParams:
     #: Sim seconds of a round besides pushing and walking: advice, Ready, Begin, settling and
     #: the next fresh estimate (0.7-1.0 s in the logs).
     overhead: float = 1.0
-    #: Sim seconds a walk to new contacts is charged. The walk itself took a median 4-5 s in
-    #: the logs, but it buys a formation that serves the next rounds too, and one that gains
-    #: less pushes the box off its line: charged the full 4 s, the learner kept formations
-    #: that gained half as much and the paper's path efficiency fell from 0.99 to ~0.85. At
-    #: 0.8 s it keeps the contacts while they gain at least 0.83 of the best (~34 deg off).
-    move_time: float = 0.8
+    #: Sim seconds a walk half round the box is charged (a shorter one in proportion:
+    #: formation.walk). The walk itself took a median 4-5 s in the logs, but it buys a
+    #: formation that serves the next rounds too, and one that gains less pushes the box off
+    #: its line: charged the full 4 s, the learner kept formations that gained half as much and
+    #: the paper's path efficiency fell from 0.99 to ~0.85. Charged 0.8 s for any walk, it
+    #: walked as readily to the far side as next door; 1.6 s for the furthest (0.8 s for a
+    #: quarter of the way round) walked least in the headless runs (30 seeds; 0.8 and 3.0 more).
+    move_time: float = 1.6
     #: A contact within this fraction of the perimeter of the current one needs no walk (half
     #: a β code: ~3 units on the paper's box, the world's contact tolerance).
     tolerance: float = 0.5 / (1 << BETA_BITS)

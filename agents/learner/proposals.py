@@ -138,7 +138,7 @@ def _ga_candidate(state: TaskState, kb: KnowledgeBase, params: LearnerParams, t:
     n, idx = len(state.robots), list(genes)
     fx, fy, tq = (t.wrench[idx].sum(axis=0) * (n * state.max_force)).tolist()
     tq *= t.half_diagonal
-    walks = formation.moved(kb.formation, t.beta[idx].tolist(), params.formation)
+    walks = formation.walk(kb.formation, t.beta[idx].tolist(), params.formation)
     return (tuple(int(g) for g in genes), float(fit),
             predict_push(state, kb, params, target, (fx, fy), tq),
             formation.round_factor(walks, params.formation), (fx, fy, tq))
@@ -155,7 +155,7 @@ def rl_proposal(state: TaskState, kb: KnowledgeBase, params: LearnerParams, targ
     predicted = np.array([p.reward for p in preds])
     visits = kb.visits[s].astype(np.float64)
     trust = visits / (visits + params.arbiter.visit_prior)
-    factor = np.array([formation.round_factor(formation.moved(kb.formation, row.tolist(),
+    factor = np.array([formation.round_factor(formation.walk(kb.formation, row.tolist(),
                                                                params.formation),
                                               params.formation) for row in cat.beta])
     value = (trust * (1.0 - params.q.discount) * kb.q[s] + (1.0 - trust) * predicted) * factor

@@ -57,8 +57,24 @@ BEHIND = (14 / 32, 16 / 32, 18 / 32)
 def test_a_walk_to_new_contacts_costs_a_share_of_the_round() -> None:
     stay, walk = formation.round_factor(False, FORMATION), formation.round_factor(True, FORMATION)
     assert 0.0 < walk < stay <= 1.0
-    # 3 s push and 1 s overhead; the walk charged 0.8 s: a new formation must gain 1.2x.
-    assert stay / walk == pytest.approx(1.2)
+    # 3 s push and 1 s overhead; the furthest walk charged 1.6 s: it must gain 1.4x.
+    assert stay / walk == pytest.approx(1.4)
+    quarter = formation.round_factor(0.5, FORMATION)  # a quarter of the way round: 0.8 s
+    assert walk < quarter < stay and stay / quarter == pytest.approx(1.2)
+
+
+def test_a_walk_is_charged_by_how_far_the_furthest_robot_goes() -> None:
+    here = [0.1, 0.5, 0.9]
+    assert formation.walk(here, [0.9, 0.1, 0.5], FORMATION) == 0.0  # the same, re-matched
+    assert formation.walk(here, [0.1, 0.5, 0.85], FORMATION) == pytest.approx(0.1)
+    # Best matching 0.9 → 0.1, 0.1 → 0.4, 0.5 → 0.5: the longest walk 0.3 of the perimeter.
+    assert formation.walk(here, [0.1, 0.5, 0.4], FORMATION) == pytest.approx(0.6)
+    far = formation.walk([0.0, 0.02, 0.04], [0.5, 0.52, 0.54], FORMATION)
+    assert far == pytest.approx(0.96)  # everyone to the far side: 0.48 for the furthest
+    assert formation.walk([0.0], [0.5], FORMATION) == pytest.approx(1.0)  # the longest there is
+    assert formation.walk([], [0.1], FORMATION) == 1.0  # nowhere known: the longest
+    near = formation.round_factor(formation.walk(here, [0.1, 0.5, 0.85], FORMATION), FORMATION)
+    assert formation.round_factor(far, FORMATION) < near < formation.round_factor(0.0, FORMATION)
 
 
 def test_moved_matches_contacts_whichever_robot_stands_where() -> None:
