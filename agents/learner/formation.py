@@ -11,8 +11,9 @@ share of half of it; 0 when every contact stays). A formation half the box away 
 times as much per push as the current one, one a few contacts along only a little more (the
 walk is charged less than it takes, because the new formation also serves the next rounds).
 Until issue 13's obstacle runs every walk was charged alike: the learner then took a formation
-on the far side as readily as one next door, and on ``obstacles`` the hybrid walked 21 s per
-episode against the GA's 16 s (headless, 30 seeds); charged by distance, 13 s less walking.
+on the far side as readily as one next door, and on ``obstacles`` the hybrid walked 21.2 s per
+episode against the GA's 16.4 s (headless, 30 seeds, means); charged by distance, 18.9 s and
+15.3 s, and the median time to goal fell from 45.1 to 38.8 s (GA: 39.6 to 38.0 s).
 
 :func:`stay_genes` gives the GA's alternative to walking: the current contacts, each robot's push
 direction re-chosen for this round's goal direction (coordinate ascent over the 32 θ codes on

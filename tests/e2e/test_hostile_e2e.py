@@ -35,8 +35,10 @@ PER_TOPIC = 10_000
 WINDOW = 3_000
 #: Sim seconds per wall second: a live run at a fixed speed (not --speed max, where the world
 #: outruns agents busy refusing), slow enough that the run lasts, even on a slow machine, until
-#: every agent has read its share of the 200 000.
-SPEED = "0.5"
+#: every agent has read its share of the 200 000. At 0.5 a loaded CI run ended after 7 850 per
+#: topic, once failed rounds stopped costing the team a wall second each (issue 13): seed 2's
+#: episode is ~40 s of sim time, 160 s of wall time at 0.25.
+SPEED = "0.25"
 RUN = "hostile"
 SEED = 2
 #: What a robot subscribes to (agents/robot/agent.py): its own Sense key and these topics' keys.
