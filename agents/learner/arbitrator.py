@@ -117,8 +117,13 @@ class Arbitration:
     inputs: ArbiterInputs
     temperature: float = 1.0  #: of the softmax, in reward units
     forced: bool = False  #: one value predicted a gain, the other a loss: no draw against it
-    ga_estimate: float = 0.0  #: the GA's estimate before its record (the residual's base)
-    rl_estimate: float = 0.0  #: the RL's (Q trusted by visits, else the prediction)
+    rl_estimate: float = 0.0  #: the RL's estimate before its record (Q trusted by visits, else
+    #: the prediction): the base its residual is taken from
+
+    @property
+    def ga_estimate(self) -> float:
+        """The GA's estimate before its record: its predicted reward."""
+        return self.inputs.ga_predicted
 
     @property
     def estimate(self) -> float:
@@ -138,7 +143,6 @@ def arbitrate(inputs: ArbiterInputs, params: ArbiterParams, rng: np.random.Gener
                                                      params.record_prior)
     rl_value = inputs.rl_factor / top * _with_record(rl_estimate, inputs.stats.rl,
                                                      params.record_prior)
-    estimates = {"ga_estimate": inputs.ga_predicted, "rl_estimate": rl_estimate}
     temperature = params.temperature * max(inputs.stats.scale.mean, params.scale_floor)
     z = max(-50.0, min(50.0, (ga_value - rl_value) / temperature))  # exp() must not overflow
     p_ga = min(max(1.0 / (1.0 + math.exp(-z)), params.p_min), 1.0 - params.p_min)
@@ -148,7 +152,7 @@ def arbitrate(inputs: ArbiterInputs, params: ArbiterParams, rng: np.random.Gener
     u = float(rng.random())  # drawn always, so the stream stays aligned
     choice: Source = "ga" if u < p_ga else "rl"
     return Arbitration(p_ga, 1.0 - p_ga, choice, ga_value, rl_value, inputs, temperature, forced,
-                       **estimates)
+                       rl_estimate)
 
 
 def fixed(source: Source, inputs: ArbiterInputs, params: ArbiterParams) -> Arbitration:
@@ -156,7 +160,7 @@ def fixed(source: Source, inputs: ArbiterInputs, params: ArbiterParams) -> Arbit
     arb = arbitrate(inputs, params, np.random.default_rng(0))
     p_ga = 1.0 if source == "ga" else 0.0
     return Arbitration(p_ga, 1.0 - p_ga, source, arb.ga_value, arb.rl_value, inputs,
-                       arb.temperature, True, arb.ga_estimate, arb.rl_estimate)
+                       arb.temperature, True, arb.rl_estimate)
 
 
 def _with_record(estimate: float, record: SourceStats, prior: float) -> float:

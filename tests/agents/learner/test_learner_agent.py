@@ -23,8 +23,10 @@ REQUEST = m.StrategyRequest(
 )
 
 
-async def ask(kb_path: Path, request: m.StrategyRequest, seed: int = 7,
-              experience: m.Experience | None = None) -> tuple[m.Advice, LearnerAgent]:
+async def learner_and_leader(kb_path: Path, seed: int = 0
+                             ) -> tuple[LearnerAgent, Bus, asyncio.Queue[m.Advice]]:
+    """A learner set up on an in-memory bus, a leader's bus beside it, and the leader's inbox of
+    Advice."""
     net = MemoryNetwork()
     options = AgentOptions(kind="learner", id="learner", run="unit", seed=seed,
                            params={"knowledge": str(kb_path)})
@@ -34,6 +36,12 @@ async def ask(kb_path: Path, request: m.StrategyRequest, seed: int = 7,
     leader = Bus(net.transport(), "unit", "robot-1")
     got: asyncio.Queue[m.Advice] = asyncio.Queue()
     leader.subscribe(t.ADVICE, got.put_nowait)
+    return agent, leader, got
+
+
+async def ask(kb_path: Path, request: m.StrategyRequest, seed: int = 7,
+              experience: m.Experience | None = None) -> tuple[m.Advice, LearnerAgent]:
+    agent, leader, got = await learner_and_leader(kb_path, seed)
     leader.publish(t.STRATEGY_REQUEST, request)
     advice = await asyncio.wait_for(got.get(), 30)
     if experience is not None:
@@ -69,14 +77,7 @@ def test_experience_is_learned_and_survives_a_restart(tmp_path: Path) -> None:
 
 def test_unservable_and_stale_requests_get_no_advice_and_do_not_kill_it(tmp_path: Path) -> None:
     async def body() -> None:
-        net = MemoryNetwork()
-        agent = LearnerAgent(AgentOptions(kind="learner", id="learner", run="unit",
-                                          params={"knowledge": str(tmp_path / "kb.json")}))
-        agent.attach(Bus(net.transport(), "unit", "learner"))
-        await agent.setup()
-        leader = Bus(net.transport(), "unit", "robot-1")
-        got: asyncio.Queue[m.Advice] = asyncio.Queue()
-        leader.subscribe(t.ADVICE, got.put_nowait)
+        agent, leader, got = await learner_and_leader(tmp_path / "kb.json")
         lonely = REQUEST.model_copy(update={"term": 2, "robots": ["robot-1"]})
         stale = REQUEST.model_copy(update={"term": 1, "round": 5})
         fine = REQUEST.model_copy(update={"term": 2, "round": 6})
@@ -167,14 +168,7 @@ def test_a_request_after_a_failed_round_is_answered_without_waiting_for_its_expe
     monkeypatch.setattr(learner_agent, "EXPERIENCE_WAIT_S", 3600.0)
 
     async def body() -> None:
-        net = MemoryNetwork()
-        agent = LearnerAgent(AgentOptions(kind="learner", id="learner", run="unit", seed=7,
-                                          params={"knowledge": str(tmp_path / "kb.json")}))
-        agent.attach(Bus(net.transport(), "unit", "learner"))
-        await agent.setup()
-        leader = Bus(net.transport(), "unit", "robot-1")
-        got: asyncio.Queue[m.Advice] = asyncio.Queue()
-        leader.subscribe(t.ADVICE, got.put_nowait)
+        agent, leader, got = await learner_and_leader(tmp_path / "kb.json", seed=7)
 
         def request(n: int, last: int | None) -> m.StrategyRequest:
             return REQUEST.model_copy(update={"round": n, "last_experience": last})
