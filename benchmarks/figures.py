@@ -194,6 +194,10 @@ def world(r: Runner) -> Result:
 
     sim = "10" if r.quick else "30"
     cases = [("3 robots, a process each", "process", "paper", 50.0),
+             # What an episode's observers (vision, the recorder) cost the world: it draws
+             # frames and sends the truth only for a subscriber.
+             ("3 robots, a process each, camera and truth watched", "process+watched", "paper",
+              None),
              ("3 robots sharing one process", "shared", "paper", None),
              ("world and 3 robots in one process", "one", "paper", 100.0),
              ("24 robots sharing one process", "shared", "swarm-24", 10.0),
@@ -204,8 +208,10 @@ def world(r: Runner) -> Result:
     figs, phases = [], []
     for name, placement, scenario, goal in cases:
         path = str(shipped_scenarios()[scenario])
+        where, _, watched = placement.partition("+")
+        flags = ["--watched"] if watched else []
         runs = [json.loads(r.program("benchmarks.world", "--json", "--sim-seconds", sim,
-                                     "--placement", placement, "--scenario", path))
+                                     "--placement", where, "--scenario", path, *flags))
                 for _ in range(r.rounds)]
         figs.append(Figure("world", name, [x["rate"] for x in runs], "x real time",
                            f"≥ {goal:g}x" if goal else "", goal, True, r.take_loads()))

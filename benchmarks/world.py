@@ -13,7 +13,13 @@ process with the same kind of commands. ``--trace`` then follows one stretch of 
 processes: when the world sent each robot its ``Sense``, when each robot sent its ``Drive``, and
 when the next tick began (each header's wall time; one machine, one clock).
 
-    python -m benchmarks.world [--sim-seconds 60] [--scenario F] [--placement P] [--trace]
+The world draws camera frames and sends ground truth only while someone subscribes to them (in an
+episode the vision agent and the recorder always do); here nobody does, unless ``--watched``: then
+this process subscribes to both and drops what it gets, so the world pays for making and sending
+them, as in an episode, but nobody pays for reading them.
+
+    python -m benchmarks.world [--sim-seconds 60] [--scenario F] [--placement P] [--watched]
+                               [--trace TICKS]
 
 (Run it as a module: as a script, its own name would shadow the ``world`` package.)
 """
@@ -154,7 +160,7 @@ async def trace(bus: Bus, robots: list[str], ticks: int) -> dict[str, float]:
 
 
 async def measure_processes(scenario: Path, sim_seconds: float, placement: str,
-                            trace_ticks: int = 0) -> dict[str, Any]:
+                            trace_ticks: int = 0, watched: bool = False) -> dict[str, Any]:
     """Run the world and its robots in ``placement``; the rate, the phases, maybe a trace."""
     endpoint = free_loopback_endpoint()
     router = spawn(["agents.runtime.router", "--listen", endpoint])
@@ -165,6 +171,9 @@ async def measure_processes(scenario: Path, sim_seconds: float, placement: str,
     procs = start_agents(placement, agent_args(scenario, endpoint, robots))
     transport = await asyncio.to_thread(ZenohTransport, TransportConfig(connect=(endpoint,)))
     bus = Bus(transport, RUN, "bench")
+    if watched:
+        for topic in (t.CAMERA, t.GROUND_TRUTH):
+            bus.subscribe_raw(topic.pattern(RUN), lambda key, payload: None)
     load = os.getloadavg()[0]
     try:
         marks = await follow(bus, sim_seconds)
@@ -204,20 +213,23 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--sim-seconds", type=float, default=120.0)
     p.add_argument("--scenario", type=Path, default=shipped_scenarios()["paper"])
     p.add_argument("--placement", choices=PLACEMENTS, default="process")
+    p.add_argument("--watched", action="store_true",
+                   help="subscribe to the camera and ground truth, as an episode's observers do")
     p.add_argument("--trace", type=int, default=0, metavar="TICKS",
                    help="afterwards, trace this many ticks across the processes")
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
     physics = measure_physics(args.scenario, min(args.sim_seconds, 60.0))
     full = asyncio.run(measure_processes(args.scenario, args.sim_seconds, args.placement,
-                                         args.trace))
+                                         args.trace, args.watched))
     full["physics"] = physics
     if args.json:
         print(json.dumps(full))
         return
     print(f"physics + sensing alone, in process : {physics:8.1f} sim s / wall s")
-    print(f"world + robots, placement {args.placement:8}  : {full['rate']:8.1f} sim s / wall s "
-          f"({full['rate'] / physics:.2f}x of physics alone; load {full['load']})")
+    watched = " (watched)" if args.watched else ""
+    print(f"world + robots, placement {args.placement:8}{watched}: {full['rate']:8.1f} "
+          f"sim s / wall s ({full['rate'] / physics:.2f}x of physics alone; load {full['load']})")
     print("world's time per tick (ms): " + ", ".join(f"{k} {v}"
                                                       for k, v in full["phases_ms"].items()))
     if "trace_ms" in full:

@@ -30,6 +30,7 @@ Deterministic: plain geometry, ties broken by node order.
 
 from __future__ import annotations
 
+import functools
 import heapq
 import math
 from collections.abc import Callable, Sequence
@@ -133,12 +134,34 @@ class Zones:
     def free(self, p: Point) -> bool:
         """True when the centre may stand at ``p``."""
         m = self.wall_margin - _EPS
-        inside = m <= p[0] <= self.arena[0] - m and m <= p[1] <= self.arena[1] - m
-        return inside and not any(z.contains(p) for z in self.zones)
+        if not (m <= p[0] <= self.arena[0] - m and m <= p[1] <= self.arena[1] - m):
+            return False
+        x, y = p
+        return not any(left < x < right and bottom < y < top and zone.contains(p)
+                       for zone, (left, right, bottom, top) in self._bounded)
 
     def clear(self, a: Point, b: Point) -> bool:
         """True when the straight move ``a`` → ``b`` crosses no zone."""
-        return not any(segment_hits(z, a, b) for z in self.zones)
+        # A zone whose bounding box the segment's misses cannot be crossed: four comparisons
+        # instead of a clip in the zone's frame, and most of the zones (team-mates' squares
+        # round the box) are nowhere near most edges of the plan's graph.
+        x0, x1 = (a[0], b[0]) if a[0] <= b[0] else (b[0], a[0])
+        y0, y1 = (a[1], b[1]) if a[1] <= b[1] else (b[1], a[1])
+        for zone, (left, right, bottom, top) in self._bounded:
+            if x1 > left and x0 < right and y1 > bottom and y0 < top \
+                    and segment_hits(zone, a, b):
+                return False
+        return True
+
+    @functools.cached_property
+    def _bounded(self) -> tuple[tuple[Rect, tuple[float, float, float, float]], ...]:
+        """Every zone with its axis-aligned bounding box (left, right, bottom, top)."""
+        out = []
+        for z in self.zones:
+            c, s = abs(math.cos(z.angle)), abs(math.sin(z.angle))
+            ex, ey = c * z.hw + s * z.hh, s * z.hw + c * z.hh
+            out.append((z, (z.x - ex, z.x + ex, z.y - ey, z.y + ey)))
+        return tuple(out)
 
     def waypoints(self) -> list[Point]:
         """Candidate corners around every zone that are themselves free."""
@@ -219,25 +242,34 @@ def _walls(arena: tuple[float, float]) -> list[Rect]:
 
 def shortest(nodes: Sequence[Point], clear: Callable[[Point, Point], bool]) -> list[Point] | None:
     """Shortest node sequence from ``nodes[0]`` to ``nodes[1]`` (excluding the start) over the
-    edges ``clear`` allows; ``None`` when there is none."""
+    edges ``clear`` allows; ``None`` when there is none.
+
+    A* with the straight-line distance to the goal (admissible and consistent, so the first
+    time the goal is taken its path is a shortest one), and ``clear`` asked only of an edge
+    that would shorten the way to its end: checking an edge against every zone is what costs,
+    and with 24 robots round the box (a hundred corners) checking every edge of every node
+    taken cost milliseconds a plan, every tick, on every robot.
+    """
+    goal = nodes[1]
     best = {0: 0.0}
     previous: dict[int, int] = {}
-    queue = [(0.0, 0)]
+    queue = [(math.dist(nodes[0], goal), 0)]
     done: set[int] = set()
     while queue:
-        cost, i = heapq.heappop(queue)
+        _, i = heapq.heappop(queue)
         if i in done:
             continue
         if i == 1:
             return _unwind(nodes, previous)
         done.add(i)
+        here, cost = nodes[i], best[i]
         for j, node in enumerate(nodes):
-            if j in done or j == i or not clear(nodes[i], node):
+            if j in done or j == i:
                 continue
-            new = cost + math.dist(nodes[i], node)
-            if new < best.get(j, math.inf):
+            new = cost + math.dist(here, node)
+            if new < best.get(j, math.inf) and clear(here, node):
                 best[j], previous[j] = new, i
-                heapq.heappush(queue, (new, j))
+                heapq.heappush(queue, (new + math.dist(node, goal), j))
     return None
 
 

@@ -10,8 +10,9 @@ for that tick, and steps the physics. Pacing (``--speed``):
   :data:`UNRESPONSIVE_AFTER` ticks in a row is not waited for until it answers again.
 
 The world starts stepping only once every expected agent's liveliness token is up (the
-readiness barrier). It publishes ``GroundTruth`` every tick, ``CameraFrame`` at the camera rate
-and ``Goal`` at start, on every change and once a sim second (late joiners need it).
+readiness barrier). It publishes ``GroundTruth`` every tick and ``CameraFrame`` at the camera
+rate, each while anyone subscribes to it, and ``Goal`` at start, on every change and once a sim
+second (late joiners need it).
 """
 
 from __future__ import annotations
@@ -164,12 +165,18 @@ class Simulator(Agent):
                                        for rid in self.world.robot_ids])
         self.clock.mark("sense")
         snap = self.world.snapshot()
-        self.bus.publish(t.GROUND_TRUTH, ground_truth(snap))
+        # Like the frames below, the truth is for observers (the recorder, a viewer) and made
+        # only while one listens; nobody in the team steers by it.
+        if self.bus.subscribed(t.GROUND_TRUTH):
+            self.bus.publish(t.GROUND_TRUTH, ground_truth(snap))
         if (snap.goal != self._goal
                 or self.world.sim_time - self._last_goal_sent >= GOAL_REPEAT_S):
             self._publish_goal()
         self.clock.mark("truth")
-        if self.world.tick % self._camera_every == 0:
+        # A frame costs the world more than anything else it sends (drawing and PNG: half a
+        # millisecond alone, and that on the robots' cores), so none is made that nobody would
+        # receive. In an episode the vision agent and the recorder always listen.
+        if self.world.tick % self._camera_every == 0 and self.bus.subscribed(t.CAMERA):
             self._render(snap)
         self.clock.mark("camera")
 

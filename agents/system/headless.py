@@ -32,6 +32,7 @@ from agents.learner.knowledge import KnowledgeBase
 from agents.learner.params import LearnerParams
 from agents.learner.qlearning import reward as learner_reward
 from agents.robot import plans, strategy
+from agents.robot.beliefs import STILL
 from agents.robot.motion import Mover, Surroundings
 from agents.robot.navigate import stand_target
 from agents.robot.params import BehaviourParams, Params, robot_params
@@ -163,13 +164,19 @@ def _assemble(team: _Team, pushes: Sequence[m.Assignment]) -> bool:
     """Drive every robot to its standing point (the Mover's routes); False on the timeout."""
     p, world = team.params, team.world
     deadline = world.sim_time + p.behaviour.assemble_timeout
+    before = _positions(team)
     while world.sim_time < deadline:
         box, where = _box(team), _positions(team)
         drives, ready = {}, 0
         for a in pushes:
             target = stand_target(box, a.beta, p.robot.box_size, p.robot.radius)
-            others = [m.SensedRobot(id=r, x=x, y=y) for r, (x, y) in where.items() if r != a.robot]
-            scene = Surroundings(where[a.robot], box, team.obstacles, others, others)
+            # What the robot agent knows (agents/robot/beliefs.py): the robots in its sensor's
+            # range, and which of them stood still since the previous tick (planned around;
+            # the moving ones are only sidestepped).
+            others = [m.SensedRobot(id=r.id, x=r.x, y=r.y) for r in world.sense(a.robot).robots]
+            still = [o for o in others
+                     if abs(before[o.id][0] - o.x) + abs(before[o.id][1] - o.y) < STILL]
+            scene = Surroundings(where[a.robot], box, team.obstacles, others, still)
             if math.dist(where[a.robot], target.point) <= p.behaviour.ready_tolerance:
                 ready += 1
                 continue
@@ -178,6 +185,7 @@ def _assemble(team: _Team, pushes: Sequence[m.Assignment]) -> bool:
         if ready == len(pushes):
             return True
         world.step(drives)
+        before = where
     return False
 
 

@@ -204,6 +204,16 @@ class Bus:
         route = self._routes[(topic.suffix, id)] = (key, self._counter(key))
         return route
 
+    def subscribed(self, topic: Topic[M], *, id: str | None = None) -> bool:
+        """Whether anyone subscribes to what :meth:`publish` would send on ``topic`` now.
+
+        For a publisher whose messages cost more to make than to send (the world's camera
+        frames): like a ROS camera driver that renders only while it has subscribers, it may
+        skip what nobody would receive. A subscriber that arrives is seen within a round trip.
+        """
+        key, _ = self._routes.get((topic.suffix, id)) or self._route(topic, id)
+        return self._transport.subscribed(key)
+
     def publish_raw(self, key: str, payload: bytes) -> None:
         """Send bytes as they are (replay and fault-injection tools)."""
         self._transport.put(key, payload)

@@ -34,9 +34,8 @@ routers' access control.
 
 from __future__ import annotations
 
-import math
 import time
-from collections.abc import Callable, Collection, Iterable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 
 from protocol import messages as m
@@ -172,26 +171,31 @@ def _leaps(since: _KeyClock, sim: float, wall: float, now: float) -> bool:
 def _huge(msg: m.Message) -> str | None:
     if isinstance(msg, m.Heartbeat):
         return None  # its info is free-form for the log (a recorder's byte count is large)
-    for name, value in msg.__dict__.items():
-        if name != "header" and (why := _too_big(name, value)) is not None:
-            return why
+    return _too_big([(k, v) for k, v in reversed(msg.__dict__.items()) if k != "header"])
+
+
+def _too_big(todo: list[tuple[str, object]]) -> str | None:
+    """The first number beyond :data:`HUGE` (or not finite) among ``todo``'s values, depth
+    first in field order, named by its field, or None.
+
+    A loop over a stack, type by type, rather than a recursion of generators: this runs on
+    every message every agent receives (a robot's Sense each tick), and was twice the cost of
+    decoding it."""
+    while todo:
+        name, value = todo.pop()
+        kind = type(value)
+        if kind is float or kind is int:
+            # Written so that NaN, which fails every comparison, fails it too.
+            if not -HUGE <= value <= HUGE:  # type: ignore[operator]
+                return f"{name} = {value:g} is absurd"
+        elif kind is str or kind is bool or value is None or kind is bytes:
+            continue
+        elif isinstance(value, m.Frozen):
+            todo.extend(reversed(value.__dict__.items()))
+        elif isinstance(value, list | tuple):
+            todo.extend((name, v) for v in reversed(value))
+        elif isinstance(value, dict):
+            todo.extend((str(k), v) for k, v in reversed(value.items()))
+        elif isinstance(value, int | float) and not isinstance(value, bool):
+            todo.append((name, float(value)))  # a subclass (an IntEnum…): judged by value
     return None
-
-
-def _too_big(name: str, value: object) -> str | None:
-    if isinstance(value, bool) or value is None or isinstance(value, str | bytes):
-        return None
-    if isinstance(value, int | float):
-        return f"{name} = {value:g} is absurd" if not math.isfinite(value) or \
-            abs(value) > HUGE else None
-    if isinstance(value, m.Frozen):
-        return _first(_too_big(k, v) for k, v in value.__dict__.items())
-    if isinstance(value, list | tuple):
-        return _first(_too_big(name, v) for v in value)
-    if isinstance(value, dict):
-        return _first(_too_big(str(k), v) for k, v in value.items())
-    return None
-
-
-def _first(problems: Iterable[str | None]) -> str | None:
-    return next((p for p in problems if p is not None), None)

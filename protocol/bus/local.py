@@ -58,11 +58,18 @@ class LocalHub:
 
     def deliver(self, key: str, payload: bytes) -> None:
         """Call every local subscriber of ``key`` with ``payload``, now, on this thread."""
+        for callback in self._targets_of(key):
+            callback(key, payload)
+
+    def subscribed(self, key: str) -> bool:
+        """Whether an agent of this process subscribes to ``key``."""
+        return bool(self._targets_of(key))
+
+    def _targets_of(self, key: str) -> tuple[DataCallback, ...]:
         targets = self._targets.get(key)
         if targets is None:
             concrete = zenoh.KeyExpr(key)
             with self._lock:
                 targets = tuple(cb for expr, cb in self._subscribers if expr.intersects(concrete))
                 self._targets[key] = targets
-        for callback in targets:
-            callback(key, payload)
+        return targets

@@ -70,6 +70,10 @@ class TransportView:
         if self._hub is not None:
             self._hub.deliver(key, payload)
 
+    def subscribed(self, key: str) -> bool:
+        """Whether any subscriber, in this process or elsewhere, matches ``key``."""
+        return (self._hub is not None and self._hub.subscribed(key)) or self._shared.subscribed(key)
+
     def subscribe(self, keyexpr: str, callback: DataCallback, *,
                   remote_only: bool = False) -> Handle:
         """Subscribe on the shared session (and the hub); undeclared when this view closes."""

@@ -61,6 +61,8 @@ class Transport(Protocol):
     def subscribe(self, keyexpr: str, callback: DataCallback, *,
                   remote_only: bool = False) -> Handle: ...
 
+    def subscribed(self, key: str) -> bool: ...
+
     def declare_token(self, key: str) -> Handle: ...
 
     def watch_liveliness(self, keyexpr: str, callback: LivelinessCallback) -> Handle: ...
@@ -120,6 +122,19 @@ class ZenohTransport:
         ``express`` sends at once instead of batching: lower latency for the control loop's
         request/reply traffic (Sense → Drive), at some cost in throughput.
         """
+        self._publisher(key, droppable, express).put(payload)
+
+    def subscribed(self, key: str) -> bool:
+        """Whether any subscriber anywhere (this session's included) matches ``key`` now.
+
+        Zenoh's matching status of the key's publisher: the router tells a client which
+        subscriptions it has, so this is a local read (under 2 µs), not a query.
+        """
+        status = self._publisher(key, False, False).matching_status
+        # zenoh's stubs call the property a bool; it is a MatchingStatus (zenoh 1.x).
+        return bool(status.matching)  # type: ignore[attr-defined]
+
+    def _publisher(self, key: str, droppable: bool, express: bool) -> zenoh.Publisher:
         publisher = self._publishers.get((key, droppable, express))
         if publisher is None:
             publisher = self._session.declare_publisher(
@@ -130,7 +145,7 @@ class ZenohTransport:
                 express=express,
             )
             self._publishers[(key, droppable, express)] = publisher
-        publisher.put(payload)
+        return publisher
 
     def subscribe(self, keyexpr: str, callback: DataCallback, *,
                   remote_only: bool = False) -> Handle:
@@ -226,6 +241,12 @@ class MemoryTransport:
                        if deaf_to is not self and _matches(expr, key)]
         for callback in targets:
             callback(key, bytes(payload))
+
+    def subscribed(self, key: str) -> bool:
+        """Whether a subscriber on this network (other than a deaf one of ours) matches."""
+        with self._net.lock:
+            return any(deaf_to is not self and _matches(expr, key)
+                       for expr, _, deaf_to in self._net.subscribers)
 
     def subscribe(self, keyexpr: str, callback: DataCallback, *,
                   remote_only: bool = False) -> Handle:

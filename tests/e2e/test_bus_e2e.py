@@ -307,3 +307,30 @@ def test_a_failing_heartbeat_fails_the_agent(processes: Processes) -> None:
     proc = processes.agent(FAULTY, run=RUN, agent_id="faulty")
     assert proc.wait(timeout=EVENT_TIMEOUT_S) == 1
     assert "heartbeat_info is broken" in processes.log("faulty")
+
+
+def test_a_publisher_learns_of_a_subscriber_in_another_process_through_the_router(
+        router_endpoint: str) -> None:
+    # What the world's camera relies on to draw frames only for someone: the router tells a
+    # client session which subscriptions exist, and withdraws them when they go.
+    config = TransportConfig(connect=(router_endpoint,))
+    publisher, subscriber = ZenohTransport(config), ZenohTransport(config)
+    key = f"boxpush/{RUN}/camera"
+
+    def becomes(expected: bool) -> bool:
+        deadline = time.monotonic() + EVENT_TIMEOUT_S
+        while publisher.subscribed(key) != expected:
+            if time.monotonic() > deadline:
+                return False
+            threading.Event().wait(0.01)  # polling a condition, with a deadline
+        return True
+
+    try:
+        assert not publisher.subscribed(key)
+        handle = subscriber.subscribe(f"boxpush/{RUN}/**", lambda k, p: None)
+        assert becomes(True)
+        handle.undeclare()
+        assert becomes(False)
+    finally:
+        subscriber.close()
+        publisher.close()

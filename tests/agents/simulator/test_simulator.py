@@ -105,3 +105,28 @@ def test_a_silent_robot_is_no_longer_waited_for_until_it_answers_again(
         assert world.heartbeat_info()["unresponsive"] == ""
 
     run(body())
+
+
+def test_camera_frames_are_rendered_only_while_someone_subscribes() -> None:
+    async def body() -> None:
+        net = MemoryNetwork()
+        robots = [StandInRobot(net, r) for r in ROBOTS]
+        world, task = await world_with(net)
+        await robots[0].sensed(20)
+        assert world.heartbeat_info()["frames"] == 0  # nobody listens: nothing drawn
+
+        viewer = Bus(net.transport(), RUN, "viewer")
+        frames: list[m.CameraFrame] = []
+        got_three = asyncio.Event()
+
+        def on_frame(msg: m.CameraFrame) -> None:
+            frames.append(msg)
+            if len(frames) >= 3:
+                got_three.set()
+
+        viewer.subscribe(t.CAMERA, on_frame)
+        await got_three.wait()
+        task.cancel()
+        assert [f.frame for f in frames[:3]] == [0, 1, 2]  # numbered from the first drawn
+
+    run(body())

@@ -158,6 +158,22 @@ def test_per_agent_topics_need_an_id_and_filter_by_it() -> None:
     run(body())
 
 
+def test_subscribed_follows_subscribers_of_the_topic_and_id() -> None:
+    async def body() -> None:
+        _, alice, bob = pair()
+        assert not alice.subscribed(DRIVE, id="robot-1")
+        sub = bob.subscribe(DRIVE, Collector(), id="robot-2")
+        assert not alice.subscribed(DRIVE, id="robot-1")  # another robot's key
+        assert alice.subscribed(DRIVE, id="robot-2")
+        sub.close()
+        assert not alice.subscribed(DRIVE, id="robot-2")
+        bob.subscribe(DRIVE, Collector())  # every robot's
+        assert alice.subscribed(DRIVE, id="robot-1")
+        assert not alice.subscribed(READY)
+
+    run(body())
+
+
 def test_publish_all_stamps_routes_and_sends_each_in_order() -> None:
     async def body() -> None:
         _, alice, bob = pair()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from protocol.bus.local import LocalHub
 from protocol.bus.shared import TransportView
 from protocol.bus.transport import MemoryNetwork
 
@@ -28,3 +29,17 @@ def test_a_closed_view_declares_nothing_more() -> None:
     view.close()
     with pytest.raises(RuntimeError, match="closed"):
         view.subscribe("k", lambda key, p: None)
+
+
+def test_a_view_counts_the_subscribers_of_its_process_and_of_others() -> None:
+    net = MemoryNetwork()
+    hub = LocalHub()
+    shared = net.transport()
+    one, two = TransportView(shared, hub), TransportView(shared, hub)
+    assert not one.subscribed("a/b")
+    handle = two.subscribe("a/*", lambda key, payload: None)  # local: the hub's
+    assert one.subscribed("a/b")
+    handle.undeclare()
+    assert not one.subscribed("a/b")
+    net.transport().subscribe("a/**", lambda key, payload: None)  # another process's
+    assert one.subscribed("a/b")
