@@ -171,6 +171,8 @@ class Coordinator:
         self._unresponsive = False
         team, obs = self._team(), self._latest
         assignments = [a for a in msg.assignments if a.robot in team]
+        if obs is not None:
+            assignments = plans.spaced(assignments, obs.box, self._p.robot)
         unreachable = [] if obs is None else [
             a.beta for a in assignments
             if not plans.reachable(a.beta, obs.box, obs.obstacles, self._p.robot,

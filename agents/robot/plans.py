@@ -7,6 +7,7 @@
   (:func:`world.paths.subgoal`, with the learner's clearances), so both plan the same way.
 * :func:`perturb` is the stagnation escape: a nearby, different strategy.
 * :func:`match` gives the pushes of a strategy to the robots so that the total walk is shortest.
+* :func:`spaced` leaves out a contact that another robot's standing point already takes.
 * :func:`reachable` says whether a robot can get to a contact point at all.
 """
 
@@ -18,6 +19,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from agents.robot.matching import cheapest_assignment
 from agents.robot.navigate import obstacle_rect
 from agents.robot.params import BehaviourParams, RobotParams
 from agents.robot.strategy import alpha, xyt
@@ -26,11 +28,11 @@ from world.geometry import Point, box_to_world, perimeter_point, robot_positions
 from world.paths import PlannerParams, subgoal
 
 __all__ = ["aim", "clip_theta", "fallback", "match", "perturb", "reachable", "same_strategy",
-           "stand_point"]
+           "spaced", "stand_point"]
 
 #: Contact points the fallback considers: every 1/64 of the perimeter (~3 units on the box).
 _CANDIDATES = 64
-#: Up to this many robots the matching of robots to contact points is exact (n! orders).
+#: Up to this many robots the matching tries every order (n!); beyond, the Hungarian method.
 _EXACT_MATCH = 6
 _TWO_PI = 2.0 * math.pi
 
@@ -72,19 +74,49 @@ def match(assignments: Sequence[Assignment], positions: Mapping[str, Point], box
     The robots are interchangeable, so who stands where is the leader's choice. The shortest
     total matching also keeps the robots' straight paths from crossing, so two robots never
     have to swap places through each other. Robots without a known position keep their
-    contacts; beyond ``_EXACT_MATCH`` robots (n! orders) the assignment stays as given.
+    contacts. Up to ``_EXACT_MATCH`` robots every order is tried (ties go to the first order,
+    as they always have); beyond, the Hungarian method finds the same least total.
     """
     movable = [i for i, a in enumerate(assignments) if a.robot in positions]
-    if not 2 <= len(movable) <= _EXACT_MATCH:
+    if len(movable) < 2:
         return list(assignments)
     stands = [stand_point(assignments[i].beta, box, robot) for i in movable]
     ids = [assignments[i].robot for i in movable]
-    best = min(itertools.permutations(ids), key=lambda order: sum(
-        math.dist(positions[rid], p) for rid, p in zip(order, stands, strict=True)))
+    if len(movable) <= _EXACT_MATCH:
+        best = min(itertools.permutations(ids), key=lambda order: sum(
+            math.dist(positions[rid], p) for rid, p in zip(order, stands, strict=True)))
+    else:
+        cost = [[math.dist(positions[rid], p) for p in stands] for rid in ids]
+        best = tuple(ids[r] for r in _robots_of(cheapest_assignment(cost)))
     out = list(assignments)
     for i, rid in zip(movable, best, strict=True):
         out[i] = out[i].model_copy(update={"robot": rid})
     return out
+
+
+def _robots_of(stand_of_robot: Sequence[int]) -> list[int]:
+    """The inverse permutation: for each standing point, the robot (row) given it."""
+    robot_at = [0] * len(stand_of_robot)
+    for r, k in enumerate(stand_of_robot):
+        robot_at[k] = r
+    return robot_at
+
+
+def spaced(assignments: Sequence[Assignment], box: Pose, robot: RobotParams
+           ) -> list[Assignment]:
+    """The assignments whose standing points leave room for a robot each: in the given order,
+    one closer than a robot's diameter to one already kept is left out (its robot waits).
+
+    Two robots cannot stand on one spot, and a robot sent to a taken one waits for it to
+    clear, for the whole round; a formation of more robots than useful contacts (24 robots on
+    a box with 16 places that push toward the goal) does just that.
+    """
+    kept: list[tuple[Assignment, Point]] = []
+    for a in assignments:
+        p = stand_point(a.beta, box, robot)
+        if all(math.dist(p, q) >= 2.0 * robot.radius - 0.5 for _, q in kept):
+            kept.append((a, p))
+    return [a for a, _ in kept]
 
 
 def stand_point(beta: float, box: Pose, robot: RobotParams) -> Point:

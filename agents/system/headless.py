@@ -151,8 +151,9 @@ def _stagnant(settled: Sequence[tuple[float, float]], b: BehaviourParams) -> int
 def _assignments(team: _Team, d: Decision) -> tuple[list[m.Assignment], str]:
     """The leader's handling of an Advice: its own plan if a contact is unreachable."""
     box, p = _box(team), team.params
-    advised = [m.Assignment(robot=a.robot, theta=a.theta, beta=(a.beta % 1.0) % 1.0,
-                            force=a.force) for a in d.assignments]
+    advised = plans.spaced([m.Assignment(robot=a.robot, theta=a.theta,
+                                         beta=(a.beta % 1.0) % 1.0, force=a.force)
+                            for a in d.assignments], box, p.robot)
     if all(plans.reachable(a.beta, box, team.obstacles, p.robot, p.behaviour) for a in advised):
         return plans.match(advised, _positions(team), box, p.robot), d.choice
     own = plans.fallback(box, _goal(team), list(team.ids), _positions(team), team.obstacles,

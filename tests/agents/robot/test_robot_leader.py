@@ -15,9 +15,10 @@ from protocol import topics as t
 from tests.agents.robot.robot_harness import BOX, GOAL, Bench, FakeClock, advice, until
 
 TEAM = ["robot-1", "robot-2", "robot-3"]
+# Side by side on the box's -x face, a robot's diameter (16) apart: 0.08 of its 200 perimeter.
 PLAN = [m.Assignment(robot="robot-1", beta=0.5, theta=0.0, force=3000.0),
-        m.Assignment(robot="robot-2", beta=0.45, theta=0.0, force=3000.0),
-        m.Assignment(robot="robot-3", beta=0.55, theta=0.0, force=3000.0)]
+        m.Assignment(robot="robot-2", beta=0.42, theta=0.0, force=3000.0),
+        m.Assignment(robot="robot-3", beta=0.58, theta=0.0, force=3000.0)]
 ME = PLAN[0]
 
 

@@ -109,6 +109,35 @@ def test_match_is_the_shortest_total_walk(seed: int) -> None:
     assert walk(plans.match(slots, where, box, ROBOT)) == pytest.approx(best)
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_a_large_team_is_matched_for_the_shortest_total_walk_too(seed: int) -> None:
+    # Eight robots: beyond the orders tried one by one (the Hungarian method's case); the
+    # answer must be as short as the best of all 8! orders.
+    rng = np.random.default_rng(seed)
+    team = [f"robot-{k}" for k in range(1, 9)]
+    box = Pose(x=200.0, y=200.0, theta=float(rng.uniform(-3, 3)))
+    slots = [Assignment(robot=r, beta=k / 8, theta=0.0) for k, r in enumerate(team)]
+    where = {r: (float(rng.uniform(0, 400)), float(rng.uniform(0, 400))) for r in team}
+    stands = [plans.stand_point(a.beta, box, ROBOT) for a in slots]
+    best = min(sum(math.dist(where[r], p) for r, p in zip(order, stands, strict=True))
+               for order in itertools.permutations(team))
+    matched = plans.match(slots, where, box, ROBOT)
+    assert sorted(a.robot for a in matched) == team and plans.same_strategy(matched, slots)
+    assert sum(math.dist(where[a.robot], plans.stand_point(a.beta, box, ROBOT))
+               for a in matched) == pytest.approx(best)
+
+
+def test_spaced_leaves_out_a_contact_whose_standing_point_is_taken() -> None:
+    box = Pose(x=200.0, y=200.0)
+    # On the 200-unit perimeter of the default box 0.08 is a robot's diameter (16) along a face.
+    plan = [Assignment(robot="robot-1", beta=0.5, theta=0.0),
+            Assignment(robot="robot-2", beta=0.5, theta=0.0),    # the same spot
+            Assignment(robot="robot-3", beta=0.53, theta=0.0),   # 6 units along: overlaps
+            Assignment(robot="robot-4", beta=0.58, theta=0.0)]   # side by side: fits
+    assert [a.robot for a in plans.spaced(plan, box, ROBOT)] == ["robot-1", "robot-4"]
+    assert plans.spaced([], box, ROBOT) == []
+
+
 def test_a_contact_against_a_wall_or_an_obstacle_is_unreachable() -> None:
     box = Pose(x=200.0, y=21.0)  # the -y face one unit off the wall
     assert not plans.reachable(0.75 - 0.05, box, [], ROBOT, PARAMS)  # on the bottom face
