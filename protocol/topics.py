@@ -124,7 +124,12 @@ def _topic_regex(pattern: str) -> re.Pattern[str]:
 HEARTBEAT = Topic("heartbeat/{id}", m.Heartbeat)
 GROUND_TRUTH = Topic("world/truth", m.GroundTruth)
 CAMERA = Topic("world/camera", m.CameraFrame)
-SENSE = Topic("robot/{id}/sense", m.Sense, express=True)
+# The world sends a tick's Senses as one burst (Bus.publish_all): batched, zenoh writes them in one
+# frame to the router and the router in one to a container of robots, where express wrote one
+# frame per robot. Side by side (benchmarks.world, load 2-4): 24 robots sharing a process
+# 8.4-9.2x -> 12.3-12.8x real time; three robot processes unchanged (paired ratios 0.99-1.12).
+# A robot's reply is one message and the tick waits for it: express, sent at once.
+SENSE = Topic("robot/{id}/sense", m.Sense)
 DRIVE = Topic("robot/{id}/drive", m.Drive, express=True)
 PUSH = Topic("robot/{id}/push", m.Push, express=True)
 GOAL = Topic("world/goal", m.Goal)
