@@ -34,6 +34,7 @@ from pydantic import ValidationError
 
 from protocol.bus.delivery import BatchDelivery, Counters, Delivery, ItemHandler
 from protocol.bus.guard import Guard
+from protocol.bus.memo import recent
 from protocol.bus.transport import Handle, Transport
 from protocol.codec import DecodeError, encode
 from protocol.messages import Header, Message
@@ -227,6 +228,7 @@ class Bus:
         keyexpr = topic.key(self.run, id) if id is not None else topic.pattern(self.run)
         model = topic.model
         validate = model.__pydantic_validator__.validate_json
+        decode = recent.decode
         counters = self._counter(keyexpr)
         suffix, guard = topic.suffix, self.guard
         # Where the key's {id} chunk sits, found once: a regex per message would cost more.
@@ -235,7 +237,7 @@ class Bus:
 
         def one(key: str, payload: bytes) -> Awaitable[None] | None:
             try:
-                msg = validate(payload)
+                msg = decode(model, validate, payload)
             except ValidationError as exc:
                 counters.invalid += 1
                 self._complain(keyexpr, model, exc)

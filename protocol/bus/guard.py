@@ -168,10 +168,24 @@ def _leaps(since: _KeyClock, sim: float, wall: float, now: float) -> bool:
     return sim > since.sim + MAX_STEP + MAX_RATE * elapsed
 
 
+#: The verdicts of :func:`_huge` on the last messages judged, by identity (each kept alive by
+#: its entry, so an id is not reused while remembered): the agents of one process share decoded
+#: messages (:mod:`protocol.bus.memo`), and this verdict depends on the message alone.
+_judged: dict[int, tuple[m.Message, str | None]] = {}
+_JUDGED_SIZE = 512
+
+
 def _huge(msg: m.Message) -> str | None:
     if isinstance(msg, m.Heartbeat):
         return None  # its info is free-form for the log (a recorder's byte count is large)
-    return _too_big([(k, v) for k, v in reversed(msg.__dict__.items()) if k != "header"])
+    seen = _judged.get(id(msg))
+    if seen is not None and seen[0] is msg:
+        return seen[1]
+    why = _too_big([(k, v) for k, v in reversed(msg.__dict__.items()) if k != "header"])
+    if len(_judged) >= _JUDGED_SIZE:
+        _judged.clear()
+    _judged[id(msg)] = (msg, why)
+    return why
 
 
 def _too_big(todo: list[tuple[str, object]]) -> str | None:

@@ -592,3 +592,25 @@ def test_a_closed_subscription_does_not_break_close_of_a_real_transport() -> Non
 
     run(body())
 
+
+
+def test_subscribers_in_one_process_share_one_decoded_message() -> None:
+    # A container's agents all hear the same payload: it is decoded once (protocol/bus/memo.py)
+    # and every subscriber gets that frozen message; a bad payload is still counted by each.
+    async def body() -> None:
+        net = MemoryNetwork()
+        sender = Bus(net.transport(), RUN, "alice")
+        inboxes = [Collector() for _ in range(3)]
+        buses = [Bus(net.transport(), RUN, f"robot-{k}") for k in range(3)]
+        for bus, inbox in zip(buses, inboxes, strict=True):
+            bus.subscribe(READY, inbox)
+        sender.publish(READY, ready(7))
+        got = [(await inbox.until(1))[0] for inbox in inboxes]
+        assert got[0].round == 7 and all(msg is got[0] for msg in got)
+        sender.publish_raw(READY.key(RUN), b'{"not": "a Ready"}')
+        await settle(sender)
+        for bus in buses:
+            await settle(bus)
+            assert bus.statistics().total().invalid == 1
+
+    run(body())
