@@ -49,6 +49,7 @@ from agents.learner.decide import (
     TaskState,
     decide,
     learn,
+    learn_failure,
     learn_rejection,
     situate,
     stood,
@@ -168,6 +169,8 @@ class LearnerAgent(Agent):
         self.refused = 0
         self.fenced = 0
         self.repeated = 0
+        self.failures = 0  #: advised rounds that never pushed, counted against their source
+        self._failed: OrderedDict[tuple[int, int], None] = OrderedDict()
         self.newest_term = 0
         self._ended = False
         self._heard: OrderedDict[tuple[int, int], None] = OrderedDict()  # experiences seen
@@ -230,7 +233,7 @@ class LearnerAgent(Agent):
     def heartbeat_info(self) -> dict[str, str | int | float | bool | None]:
         """Requests answered, experiences learned and taken in, knowledge rounds."""
         return {"answered": self.answered, "learned": self.learned, "rounds": self.kb.rounds,
-                "taken": len(self._taken), "repeated": self.repeated,
+                "taken": len(self._taken), "repeated": self.repeated, "failures": self.failures,
                 "strategy": self.strategy,
                 "refused": self.refused, "fenced": self.fenced}
 
@@ -239,6 +242,7 @@ class LearnerAgent(Agent):
         # Not r-1 itself when it says: a failed round (Blocked, assemble timeout) sends no
         # Experience, and waiting EXPERIENCE_WAIT_S wall for it cost a team at --speed max
         # ~19 s of sim time per failed round (issue 13, obstacles seed 2).
+        self._learn_failures(req)
         previous = (req.term, _awaited(req))
         if previous in self._decisions and previous not in self._heard:
             # The leader sends that Experience before this request, but zenoh hands each
@@ -252,6 +256,26 @@ class LearnerAgent(Agent):
                 EXPERIENCE_WAIT_S, self._answer_deferred)
             return
         self._answer(req)
+
+    def _learn_failures(self, req: m.StrategyRequest) -> None:
+        """Rounds of this term that we advised after the leader's last Experience and before
+        this request sent none: they never pushed (a Blocked, an assembly timeout). Each counts
+        against the source that chose it, once. (A leader that says nothing of its last
+        Experience, or a fallback round of its own that failed, tells us nothing here.)"""
+        if req.last_experience is None:
+            return
+        for (term, round_), pending in list(self._decisions.items()):
+            key = (term, round_)
+            if (term != req.term or not req.last_experience < round_ < req.round
+                    or key in self._heard or key in self._failed or pending.choice is None):
+                continue
+            self._failed[key] = None
+            while len(self._failed) > REMEMBERED_DECISIONS:
+                self._failed.popitem(last=False)
+            chosen: Source = "rl" if pending.choice == "rl" else "ga"
+            self.kb = learn_failure(self.kb, chosen, pending.estimate, self.params)
+            self.failures += 1
+            knowledge.save(self.kb, self.kb_path)
 
     def _answer_deferred(self) -> None:
         req, self._deferred = self._deferred, None
@@ -284,7 +308,7 @@ class LearnerAgent(Agent):
     def _remember(self, req: m.StrategyRequest, decision: Decision) -> None:
         self._decisions[(req.term, req.round)] = Pending(
             req, (decision.subgoal[0], decision.subgoal[1]), decision.state_bin, decision.action,
-            tuple(decision.ga.genes), decision.arbitration.estimate)
+            tuple(decision.ga.genes), decision.arbitration.estimate, decision.choice)
         while len(self._decisions) > REMEMBERED_DECISIONS:
             self._decisions.popitem(last=False)
         save_pending(self._decisions, self.kb_path)  # before the Advice leaves

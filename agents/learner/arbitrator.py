@@ -80,6 +80,15 @@ class ArbiterStats:
             return ArbiterStats(self.ga.updated(r - estimate, rate), self.rl, scale)
         return ArbiterStats(self.ga, self.rl.updated(r - estimate, rate), scale)
 
+    def failed(self, chosen: Source, params: ArbiterParams, estimate: float) -> ArbiterStats:
+        """After a round that gained nothing because it never pushed (a robot Blocked, the
+        assembly timed out): the chosen source's record takes ``0 - estimate``. The scale,
+        a mean of rewards that were pushed for, is left alone."""
+        rate = params.stats_rate
+        if chosen == "ga":
+            return ArbiterStats(self.ga.updated(-estimate, rate), self.rl, self.scale)
+        return ArbiterStats(self.ga, self.rl.updated(-estimate, rate), self.scale)
+
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ArbiterStats:
         """Inverse of ``to_jsonable``."""

@@ -22,7 +22,7 @@ import numpy as np
 from agents.learner import ga
 from agents.learner.arbitrator import ArbiterInputs, arbitrate, fixed
 from agents.learner.knowledge import KnowledgeBase
-from agents.learner.learning import learn, learn_rejection, stood
+from agents.learner.learning import learn, learn_failure, learn_rejection, stood
 from agents.learner.params import LearnerParams
 from agents.learner.proposals import catalogued, ga_proposal, rl_proposal, seeds, situate
 from agents.learner.reach import usable_codes
@@ -49,6 +49,7 @@ __all__ = [
     "TaskState",
     "decide",
     "learn",
+    "learn_failure",
     "learn_rejection",
     "situate",
     "stood",

@@ -3,7 +3,9 @@
 Q learns only from what was executed: an RL round under its action, a GA round only when the GA's
 formation *is* a catalogue action (``RoundReport.action`` is None otherwise). GA rounds teach the
 dynamic model and the arbitrator, and a GA formation that gained ground becomes the seed of the
-next GA run in that state (``KnowledgeBase.elites``). Each function returns a new knowledge base.
+next GA run in that state (``KnowledgeBase.elites``). A round that never pushed
+(:func:`learn_failure`) counts against the arbitrator's record of the source that chose it.
+Each function returns a new knowledge base.
 
 Rewards are learned **per second of push** (:func:`push_rate`): the paper's r = D_{i-1} - D_i
 over a round whose push lasts ``PushResponse.duration``, divided by that duration. The paper's
@@ -20,11 +22,12 @@ from collections.abc import Sequence
 from dataclasses import replace
 
 from agents.learner import qlearning
+from agents.learner.arbitrator import Source
 from agents.learner.knowledge import KnowledgeBase
 from agents.learner.params import LearnerParams
 from agents.learner.task import RoundReport, require
 
-__all__ = ["MIN_DURATION", "learn", "learn_rejection", "push_rate", "stood"]
+__all__ = ["MIN_DURATION", "learn", "learn_failure", "learn_rejection", "push_rate", "stood"]
 
 #: Pushes shorter than this (sim s) count as one step: their reward is taken as it is.
 MIN_DURATION = 0.05
@@ -63,6 +66,18 @@ def push_rate(e: RoundReport) -> float:
     if obs is None or obs.duration < MIN_DURATION:
         return e.reward
     return e.reward / obs.duration
+
+
+def learn_failure(kb: KnowledgeBase, chosen: Source, estimate: float | None,
+                  params: LearnerParams) -> KnowledgeBase:
+    """A round of our advice that never pushed (a robot Blocked on its way, the assembly timed
+    out): it sends no Experience, but it cost the team the round. The arbitrator's record of
+    the source that chose it learns that it gained nothing; Q and the dynamic model learn
+    nothing (there was no push to learn from)."""
+    kb.check(params)
+    if estimate is None or not math.isfinite(estimate):
+        return kb
+    return replace(kb, arbiter=kb.arbiter.failed(chosen, params.arbiter, estimate))
 
 
 def learn_rejection(kb: KnowledgeBase, params: LearnerParams) -> KnowledgeBase:

@@ -40,12 +40,14 @@ class Pending:
     #: The chosen source's estimate (``Arbitration.estimate``): the arbitrator's record learns
     #: how far the round's reward fell from it.
     estimate: float | None = None
+    #: The source the advice chose (``ga`` or ``rl``): a round that fails counts against it.
+    choice: str | None = None
 
     def to_dict(self) -> dict[str, object]:
         """Plain JSON-able data."""
         return {"request": self.request.model_dump(mode="json"), "subgoal": list(self.subgoal),
                 "state_bin": self.state_bin, "action": self.action, "genes": list(self.genes),
-                "estimate": self.estimate}
+                "estimate": self.estimate, "choice": self.choice}
 
     @classmethod
     def from_dict(cls, data: dict[str, object]) -> Pending:
@@ -62,9 +64,12 @@ class Pending:
         estimate = data.get("estimate")
         if not (estimate is None or isinstance(estimate, (int, float))):
             raise TypeError("estimate must be a number or null")
+        choice = data.get("choice")
+        if choice not in (None, "ga", "rl"):
+            raise ValueError(f"choice {choice!r} is not ga, rl or null")
         return cls(StrategyRequest.model_validate(data["request"]),
                    (float(subgoal[0]), float(subgoal[1])), state_bin, action, tuple(genes),
-                   None if estimate is None else float(estimate))
+                   None if estimate is None else float(estimate), choice)
 
 
 def pending_path(knowledge: Path) -> Path:

@@ -23,6 +23,7 @@ from agents.learner.decide import (
     TaskState,
     decide,
     learn,
+    learn_failure,
     learn_rejection,
     situate,
     stood,
@@ -86,7 +87,11 @@ def run_headless(resolved: ResolvedScenario, kb: KnowledgeBase, params: LearnerP
             kb = learn_rejection(kb, params)
         out.choices[source] = out.choices.get(source, 0) + 1
         before = _box(team)
-        if not pushes or not _assemble(team, pushes):
+        if not pushes:
+            continue
+        if not _assemble(team, pushes):
+            if source != "leader":  # as the learner agent does on the leader's next request
+                kb = learn_failure(kb, d.choice, d.arbitration.estimate, params)
             continue
         duration = strategy.step_duration(before, _goal(team), p.behaviour)
         _push(team, pushes, duration)

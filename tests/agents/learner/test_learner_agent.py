@@ -4,6 +4,7 @@ learned and persisted atomically, a restarted learner keeps what it learned."""
 from __future__ import annotations
 
 import asyncio
+from collections.abc import Awaitable
 from pathlib import Path
 
 import pytest
@@ -157,6 +158,36 @@ def test_setup_builds_the_lookup_tables_before_the_world_starts(tmp_path: Path) 
 
     asyncio.run(body())
     assert ga.tables.cache_info().currsize >= 1 and qlearning.catalogue.cache_info().currsize >= 1
+
+
+def test_an_advised_round_that_never_pushed_counts_against_its_source_once(
+        tmp_path: Path) -> None:
+    # Round 1 is advised and never finishes (no Experience); round 2's request says the last
+    # Experience sent was round 0's: round 1 failed, and the source chosen for it pays for it.
+    async def body() -> None:
+        agent, leader, got = await learner_and_leader(tmp_path / "kb.json", seed=7)
+
+        def ask(n: int) -> Awaitable[m.Advice]:
+            leader.publish(t.STRATEGY_REQUEST, REQUEST.model_copy(
+                update={"round": n, "last_experience": 0}))
+            return asyncio.wait_for(got.get(), 30)
+
+        def count(source: str) -> int:
+            return (agent.kb.arbiter.rl if source == "rl" else agent.kb.arbiter.ga).count
+
+        first = await ask(1)
+        assert agent.failures == 0
+        before = count(first.choice)
+        await ask(2)
+        assert agent.failures == 1 and count(first.choice) == before + 1
+        mean = (agent.kb.arbiter.rl if first.choice == "rl" else agent.kb.arbiter.ga).mean
+        assert mean < 0.0  # it gained nothing against a positive estimate
+        await ask(3)  # names round 0 again: round 2 failed too, round 1 is not counted twice
+        assert agent.failures == 2
+        leader.close()
+        agent.bus.close()
+
+    asyncio.run(body())
 
 
 def test_a_request_after_a_failed_round_is_answered_without_waiting_for_its_experience(

@@ -110,3 +110,13 @@ def test_stats_running_means() -> None:
     assert st.ga == SourceStats(2, -2.0) and st.rl == SourceStats() and st.scale.mean == 2.0
     assert ArbiterStats.from_dict({"ga": {"count": 2, "mean": -2.0}, "rl": {"count": 0, "mean": 0},
                                    "scale": {"count": 2, "mean": 2.0}}) == st
+
+
+def test_a_round_that_never_pushed_counts_its_whole_estimate_against_its_source() -> None:
+    stats = ArbiterStats().updated("ga", 12.0, PARAMS, estimate=10.0)  # ga record +2, scale 12
+    failed = stats.failed("rl", PARAMS, estimate=15.0)
+    assert (failed.rl.count, failed.rl.mean) == (1, -15.0)
+    assert failed.ga == stats.ga and failed.scale == stats.scale
+    # And the arbitrator then leans away from the source whose round failed.
+    assert p_ga(inputs(ga=10.0, rl=10.0, stats=failed)) > p_ga(inputs(ga=10.0, rl=10.0,
+                                                                       stats=stats))
