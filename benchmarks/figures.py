@@ -193,25 +193,24 @@ def world(r: Runner) -> Result:
     from world.scenarios import shipped_scenarios
 
     sim = "10" if r.quick else "30"
-    cases = [("3 robots, a process each", "process", "paper", 50.0),
-             # What an episode's observers (vision, the recorder) cost the world: it draws
-             # frames and sends the truth only for a subscriber.
-             ("3 robots, a process each, camera and truth watched", "process+watched", "paper",
-              None),
-             ("3 robots sharing one process", "shared", "paper", None),
-             ("world and 3 robots in one process", "one", "paper", 100.0),
-             ("24 robots sharing one process", "shared", "swarm-24", 10.0),
-             ("24 robots, a process each", "process", "swarm-24", None),
-             # The container's agents hear each other through its LocalHub, not zenoh's thread:
-             # what that is worth with 24 robots (the world's Senses never leave the process).
-             ("world and 24 robots in one process", "one", "swarm-24", None)]
+    cases: list[tuple[str, str, str, float | None, tuple[str, ...]]] = [
+        ("3 robots, a process each", "process", "paper", 50.0, ()),
+        # What an episode's observers (vision, the recorder) cost the world: it draws frames
+        # and sends the truth only for a subscriber.
+        ("3 robots, a process each, camera and truth watched", "process", "paper", None,
+         ("--watched",)),
+        ("3 robots sharing one process", "shared", "paper", None, ()),
+        ("world and 3 robots in one process", "one", "paper", 100.0, ()),
+        ("24 robots sharing one process", "shared", "swarm-24", 10.0, ()),
+        ("24 robots, a process each", "process", "swarm-24", None, ()),
+        # The container's agents hear each other through its LocalHub, not zenoh's thread:
+        # what that is worth with 24 robots (the world's Senses never leave the process).
+        ("world and 24 robots in one process", "one", "swarm-24", None, ())]
     figs, phases = [], []
-    for name, placement, scenario, goal in cases:
+    for name, placement, scenario, goal, flags in cases:
         path = str(shipped_scenarios()[scenario])
-        where, _, watched = placement.partition("+")
-        flags = ["--watched"] if watched else []
         runs = [json.loads(r.program("benchmarks.world", "--json", "--sim-seconds", sim,
-                                     "--placement", where, "--scenario", path, *flags))
+                                     "--placement", placement, "--scenario", path, *flags))
                 for _ in range(r.rounds)]
         figs.append(Figure("world", name, [x["rate"] for x in runs], "x real time",
                            f"≥ {goal:g}x" if goal else "", goal, True, r.take_loads()))

@@ -264,17 +264,17 @@ class LearnerAgent(Agent):
         Experience, or a fallback round of its own that failed, tells us nothing here.)"""
         if req.last_experience is None:
             return
-        for (term, round_), pending in list(self._decisions.items()):
-            key = (term, round_)
-            if (term != req.term or not req.last_experience < round_ < req.round
-                    or key in self._heard or key in self._failed or pending.choice is None):
-                continue
+        failed = [(key, chosen, pending.estimate) for key, pending in self._decisions.items()
+                  if key[0] == req.term and req.last_experience < key[1] < req.round
+                  and key not in self._heard and key not in self._failed
+                  and (chosen := pending.choice) is not None]
+        for key, chosen, estimate in failed:
             self._failed[key] = None
-            while len(self._failed) > REMEMBERED_DECISIONS:
-                self._failed.popitem(last=False)
-            chosen: Source = "rl" if pending.choice == "rl" else "ga"
-            self.kb = learn_failure(self.kb, chosen, pending.estimate, self.params)
+            self.kb = learn_failure(self.kb, chosen, estimate, self.params)
             self.failures += 1
+        while len(self._failed) > REMEMBERED_DECISIONS:
+            self._failed.popitem(last=False)
+        if failed:
             knowledge.save(self.kb, self.kb_path)
 
     def _answer_deferred(self) -> None:

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -84,10 +84,7 @@ class ArbiterStats:
         """After a round that gained nothing because it never pushed (a robot Blocked, the
         assembly timed out): the chosen source's record takes ``0 - estimate``. The scale,
         a mean of rewards that were pushed for, is left alone."""
-        rate = params.stats_rate
-        if chosen == "ga":
-            return ArbiterStats(self.ga.updated(-estimate, rate), self.rl, self.scale)
-        return ArbiterStats(self.ga, self.rl.updated(-estimate, rate), self.scale)
+        return replace(self.updated(chosen, 0.0, params, estimate), scale=self.scale)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ArbiterStats:

@@ -15,6 +15,7 @@ from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 
+from agents.learner.arbitrator import Source
 from agents.learner.knowledge import write_atomic
 from protocol.messages import StrategyRequest
 
@@ -41,7 +42,7 @@ class Pending:
     #: how far the round's reward fell from it.
     estimate: float | None = None
     #: The source the advice chose (``ga`` or ``rl``): a round that fails counts against it.
-    choice: str | None = None
+    choice: Source | None = None
 
     def to_dict(self) -> dict[str, object]:
         """Plain JSON-able data."""
@@ -64,9 +65,11 @@ class Pending:
         estimate = data.get("estimate")
         if not (estimate is None or isinstance(estimate, (int, float))):
             raise TypeError("estimate must be a number or null")
-        choice = data.get("choice")
-        if choice not in (None, "ga", "rl"):
-            raise ValueError(f"choice {choice!r} is not ga, rl or null")
+        raw_choice = data.get("choice")
+        if raw_choice not in (None, "ga", "rl"):
+            raise ValueError(f"choice {raw_choice!r} is not ga, rl or null")
+        choice: Source | None = None if raw_choice is None else (
+            "ga" if raw_choice == "ga" else "rl")
         return cls(StrategyRequest.model_validate(data["request"]),
                    (float(subgoal[0]), float(subgoal[1])), state_bin, action, tuple(genes),
                    None if estimate is None else float(estimate), choice)

@@ -34,6 +34,9 @@ __all__ = ["aim", "clip_theta", "fallback", "match", "perturb", "reachable", "sa
 _CANDIDATES = 64
 #: Up to this many robots the matching tries every order (n!); beyond, the Hungarian method.
 _EXACT_MATCH = 6
+#: Standing points this much closer than a diameter still count as side by side (arena units):
+#: the GA's neighbouring codes are a diameter apart give or take rounding.
+_SPACING_SLACK = 0.5
 _TWO_PI = 2.0 * math.pi
 
 
@@ -85,21 +88,13 @@ def match(assignments: Sequence[Assignment], positions: Mapping[str, Point], box
     if len(movable) <= _EXACT_MATCH:
         best = min(itertools.permutations(ids), key=lambda order: sum(
             math.dist(positions[rid], p) for rid, p in zip(order, stands, strict=True)))
-    else:
-        cost = [[math.dist(positions[rid], p) for p in stands] for rid in ids]
-        best = tuple(ids[r] for r in _robots_of(cheapest_assignment(cost)))
+    else:  # rows are the standing points: the answer is the robot of each
+        cost = [[math.dist(positions[rid], p) for rid in ids] for p in stands]
+        best = tuple(ids[r] for r in cheapest_assignment(cost))
     out = list(assignments)
     for i, rid in zip(movable, best, strict=True):
         out[i] = out[i].model_copy(update={"robot": rid})
     return out
-
-
-def _robots_of(stand_of_robot: Sequence[int]) -> list[int]:
-    """The inverse permutation: for each standing point, the robot (row) given it."""
-    robot_at = [0] * len(stand_of_robot)
-    for r, k in enumerate(stand_of_robot):
-        robot_at[k] = r
-    return robot_at
 
 
 def spaced(assignments: Sequence[Assignment], box: Pose, robot: RobotParams
@@ -114,7 +109,7 @@ def spaced(assignments: Sequence[Assignment], box: Pose, robot: RobotParams
     kept: list[tuple[Assignment, Point]] = []
     for a in assignments:
         p = stand_point(a.beta, box, robot)
-        if all(math.dist(p, q) >= 2.0 * robot.radius - 0.5 for _, q in kept):
+        if all(math.dist(p, q) >= 2.0 * robot.radius - _SPACING_SLACK for _, q in kept):
             kept.append((a, p))
     return [a for a, _ in kept]
 

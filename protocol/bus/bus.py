@@ -32,9 +32,9 @@ from typing import Any, TypeVar
 
 from pydantic import ValidationError
 
+from protocol.bus import memo
 from protocol.bus.delivery import BatchDelivery, Counters, Delivery, ItemHandler
 from protocol.bus.guard import Guard
-from protocol.bus.memo import recent
 from protocol.bus.transport import Handle, Transport
 from protocol.codec import DecodeError, encode
 from protocol.messages import Header, Message
@@ -228,7 +228,7 @@ class Bus:
         keyexpr = topic.key(self.run, id) if id is not None else topic.pattern(self.run)
         model = topic.model
         validate = model.__pydantic_validator__.validate_json
-        decode = recent.decode
+        decode = memo.decode
         counters = self._counter(keyexpr)
         suffix, guard = topic.suffix, self.guard
         # Where the key's {id} chunk sits, found once: a regex per message would cost more.

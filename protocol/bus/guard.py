@@ -39,6 +39,7 @@ from collections.abc import Callable, Collection
 from dataclasses import dataclass
 
 from protocol import messages as m
+from protocol.bus.memo import Recent
 from protocol.bus.owners import WORLD_SENDERS, owner_problem
 
 __all__ = ["HUGE", "MAX_RATE", "MAX_STEP", "ROUND_SLACK", "TERM_JUMP", "Guard"]
@@ -171,8 +172,7 @@ def _leaps(since: _KeyClock, sim: float, wall: float, now: float) -> bool:
 #: The verdicts of :func:`_huge` on the last messages judged, by identity (each kept alive by
 #: its entry, so an id is not reused while remembered): the agents of one process share decoded
 #: messages (:mod:`protocol.bus.memo`), and this verdict depends on the message alone.
-_judged: dict[int, tuple[m.Message, str | None]] = {}
-_JUDGED_SIZE = 512
+_judged: Recent[int, tuple[m.Message, str | None]] = Recent()
 
 
 def _huge(msg: m.Message) -> str | None:
@@ -182,9 +182,7 @@ def _huge(msg: m.Message) -> str | None:
     if seen is not None and seen[0] is msg:
         return seen[1]
     why = _too_big([(k, v) for k, v in reversed(msg.__dict__.items()) if k != "header"])
-    if len(_judged) >= _JUDGED_SIZE:
-        _judged.clear()
-    _judged[id(msg)] = (msg, why)
+    _judged.put(id(msg), (msg, why))
     return why
 
 

@@ -6,46 +6,57 @@ the container's time (190,000 decodes of the same few thousand payloads). The me
 pydantic models, so one decoded instance can be handed to every subscriber. What the
 :class:`~protocol.bus.guard.Guard` judges per receiver (owners, clocks, terms) is still judged
 per receiver; only what depends on the message alone (decoding, the size of its numbers) is done
-once.
+once, each remembered in a :class:`Recent`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import TypeVar
+from collections.abc import Callable, Hashable
+from typing import Generic, TypeVar
 
 from protocol.messages import Message
 
-__all__ = ["RecentDecodes", "recent"]
+__all__ = ["Recent", "decode"]
 
+K = TypeVar("K", bound=Hashable)
+V = TypeVar("V")
 M = TypeVar("M", bound=Message)
 
-#: Payloads remembered: a burst reaches every subscriber within a few loop turns, so a short
+#: Entries remembered: a burst reaches every subscriber within a few loop turns, so a short
 #: memory suffices; when full it starts over (cheaper than keeping an order).
-_SIZE = 512
+SIZE = 512
 
 
-class RecentDecodes:
-    """The messages decoded from the last few payloads, per model; for the event loop's thread
-    (each process's bus subscriptions decode there)."""
+class Recent(Generic[K, V]):
+    """The values made for the last few keys; for the event loop's thread (each process's bus
+    subscriptions decode and judge there)."""
 
-    def __init__(self, size: int = _SIZE) -> None:
+    def __init__(self, size: int = SIZE) -> None:
         self._size = size
-        self._items: dict[tuple[type[Message], bytes], Message] = {}
+        self._items: dict[K, V] = {}
 
-    def decode(self, model: type[M], validate: Callable[[bytes], M], payload: bytes) -> M:
-        """``validate(payload)``, or the message it gave for an equal payload lately. A payload
-        that fails validation is not remembered: each subscriber counts it as invalid."""
-        key = (model, payload)
-        found = self._items.get(key)
-        if found is not None:
-            return found  # type: ignore[return-value]  # stored under its own model
-        msg = validate(payload)
+    def get(self, key: K) -> V | None:
+        """The value remembered for ``key``, if any."""
+        return self._items.get(key)
+
+    def put(self, key: K, value: V) -> None:
+        """Remember ``value`` for ``key`` (forgetting everything when full)."""
         if len(self._items) >= self._size:
             self._items.clear()
-        self._items[key] = msg
-        return msg
+        self._items[key] = value
 
 
-#: This process's memory (every bus of the process shares it).
-recent = RecentDecodes()
+_decoded: Recent[tuple[type[Message], bytes], Message] = Recent()
+
+
+def decode(model: type[M], validate: Callable[[bytes], M], payload: bytes) -> M:
+    """``validate(payload)``, or the message it gave for an equal payload lately (this process's
+    memory, shared by all its buses). A payload that fails validation is not remembered: each
+    subscriber counts it as invalid."""
+    key = (model, payload)
+    found = _decoded.get(key)
+    if found is not None:
+        return found  # type: ignore[return-value]  # stored under its own model
+    msg = validate(payload)
+    _decoded.put(key, msg)
+    return msg

@@ -316,21 +316,24 @@ def test_a_publisher_learns_of_a_subscriber_in_another_process_through_the_route
     config = TransportConfig(connect=(router_endpoint,))
     publisher, subscriber = ZenohTransport(config), ZenohTransport(config)
     key = f"boxpush/{RUN}/camera"
-
-    def becomes(expected: bool) -> bool:
-        deadline = time.monotonic() + EVENT_TIMEOUT_S
-        while publisher.subscribed(key) != expected:
-            if time.monotonic() > deadline:
-                return False
-            threading.Event().wait(0.01)  # polling a condition, with a deadline
-        return True
-
+    # Synchronised on zenoh's own event: a matching listener of the same key in the same
+    # session hears the subscription come and go when the publisher's status changes.
+    changes: queue.Queue[bool] = queue.Queue()
+    witness = publisher.session.declare_publisher(key)
+    # ``Handle``: zenoh's stubs leave ``undeclare`` unannotated; the protocol types the call.
+    listener: Handle = witness.declare_matching_listener(
+        lambda status: changes.put(status.matching))
+    witness_handle: Handle = witness
     try:
         assert not publisher.subscribed(key)
         handle = subscriber.subscribe(f"boxpush/{RUN}/**", lambda k, p: None)
-        assert becomes(True)
+        assert changes.get(timeout=EVENT_TIMEOUT_S) is True
+        assert publisher.subscribed(key)
         handle.undeclare()
-        assert becomes(False)
+        assert changes.get(timeout=EVENT_TIMEOUT_S) is False
+        assert not publisher.subscribed(key)
     finally:
+        listener.undeclare()
+        witness_handle.undeclare()
         subscriber.close()
         publisher.close()

@@ -11,6 +11,7 @@ import pytest
 
 from agents.learner import knowledge
 from agents.learner.agent import LearnerAgent
+from agents.learner.arbitrator import SourceStats
 from agents.runtime.agent import AgentOptions
 from protocol import messages as m
 from protocol import topics as t
@@ -172,16 +173,15 @@ def test_an_advised_round_that_never_pushed_counts_against_its_source_once(
                 update={"round": n, "last_experience": 0}))
             return asyncio.wait_for(got.get(), 30)
 
-        def count(source: str) -> int:
-            return (agent.kb.arbiter.rl if source == "rl" else agent.kb.arbiter.ga).count
+        def record(source: str) -> SourceStats:
+            return agent.kb.arbiter.rl if source == "rl" else agent.kb.arbiter.ga
 
         first = await ask(1)
         assert agent.failures == 0
-        before = count(first.choice)
+        before = record(first.choice).count
         await ask(2)
-        assert agent.failures == 1 and count(first.choice) == before + 1
-        mean = (agent.kb.arbiter.rl if first.choice == "rl" else agent.kb.arbiter.ga).mean
-        assert mean < 0.0  # it gained nothing against a positive estimate
+        assert agent.failures == 1 and record(first.choice).count == before + 1
+        assert record(first.choice).mean < 0.0  # it gained nothing against a positive estimate
         await ask(3)  # names round 0 again: round 2 failed too, round 1 is not counted twice
         assert agent.failures == 2
         leader.close()
