@@ -97,7 +97,7 @@ class RobotAgent(Agent):
         bus.subscribe(t.READY, then(lead.on_ready))
         bus.subscribe(t.BLOCKED, then(lead.on_blocked))
         bus.subscribe(t.ADVICE, then(lead.on_advice))
-        bus.subscribe(t.HEARTBEAT, lead.on_heartbeat)
+        bus.subscribe(t.HEARTBEAT, lead.on_heartbeat, poll=self.params.behaviour.heartbeat_poll)
         bus.watch_alive(lead.on_alive)
         self.state = RobotMode.WANDER
 

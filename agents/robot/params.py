@@ -75,6 +75,10 @@ class BehaviourParams:
     #: Wall seconds after which a robot whose heartbeats (5 Hz) stopped counts as hung (the
     #: supervisor's :data:`~agents.system.health.HEARTBEAT_TIMEOUT_S`, four missed beats).
     peer_timeout: float = 0.8
+    #: Wall seconds a team-mate's heartbeat may wait in the robot's inbox before it is read
+    #: (``Bus.subscribe(poll=...)``): an eighth of ``peer_timeout``. Woken for each one, a
+    #: robot of 24 spent 40% of its CPU on the 140 heartbeats a second of 28 agents.
+    heartbeat_poll: float = 0.1
     #: A gap this long between this robot's own wall ticks (0.1 s apart) means *it* was frozen
     #: (SIGSTOP, a stalled loop): the time is not held against the others, whose messages
     #: are still waiting in its inboxes. Well under ``leader_timeout``.

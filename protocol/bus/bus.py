@@ -223,8 +223,16 @@ class Bus:
     # --- subscribing -----------------------------------------------------------------------
 
     def subscribe(self, topic: Topic[M], handler: Handler[M], *, id: str | None = None,
-                  capacity: int = DEFAULT_CAPACITY) -> Subscription:
-        """Deliver every valid ``topic`` message (of agent ``id``, or of all) to ``handler``."""
+                  capacity: int = DEFAULT_CAPACITY, poll: float = 0.0) -> Subscription:
+        """Deliver every valid ``topic`` message (of agent ``id``, or of all) to ``handler``.
+
+        ``poll`` > 0 is for traffic that may wait that long (wall seconds), such as heartbeats:
+        zenoh's thread only queues each message, and the loop takes the queue every ``poll``
+        seconds instead of being woken for it. Every message is still decoded, judged and
+        delivered in order, at most ``poll`` later. Heartbeats from many agents arrive spread
+        out, nearly each one a wake-up of its own, and those cost far more than decoding them:
+        with 24 robots, the heartbeats of 28 agents were 40% of each robot's CPU.
+        """
         keyexpr = topic.key(self.run, id) if id is not None else topic.pattern(self.run)
         model = topic.model
         validate = model.__pydantic_validator__.validate_json
@@ -251,7 +259,7 @@ class Bus:
                     return None
             return handler(msg)
 
-        return self._start(keyexpr, one, capacity, self._transport.subscribe, handler)
+        return self._start(keyexpr, one, capacity, self._transport.subscribe, handler, poll)
 
     def subscribe_raw(self, keyexpr: str, handler: RawHandler, *,
                       capacity: int = DEFAULT_CAPACITY) -> Subscription:
@@ -293,13 +301,13 @@ class Bus:
 
     def _start(self, keyexpr: str, one: ItemHandler[V], capacity: int,
                declare: Callable[[str, Callable[[str, V], None]], Handle],
-               handler: Callable[..., object]) -> Subscription:
+               handler: Callable[..., object], poll: float = 0.0) -> Subscription:
         name = f"bus:{keyexpr}"
         delivery: Delivery[V] = Delivery(
             self._loop, capacity, self._counter(keyexpr), one,
             in_task=inspect.iscoroutinefunction(handler),
             spawn=lambda coro: self._spawn(coro, name),
-            on_failure=lambda exc: self._failed(name, exc))
+            on_failure=lambda exc: self._failed(name, exc), poll=poll)
         sub = Subscription(keyexpr, declare(keyexpr, delivery.inbox.put), delivery, self._forget)
         self._subscriptions.append(sub)
         return sub

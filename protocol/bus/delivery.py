@@ -2,7 +2,8 @@
 
 :class:`Inbox` is the thread side: the transport calls :meth:`Inbox.put` on its own thread; it
 appends to a bounded deque (dropping, and counting, the oldest when full) and wakes the loop with
-one ``call_soon_threadsafe`` per burst, not per sample.
+one ``call_soon_threadsafe`` per burst, not per sample; or, for traffic that can wait, never
+(the loop empties it on a timer: see ``poll``).
 
 :class:`Delivery` is the loop side: it hands the items to the handler in order, one at a time,
 each handler finished (awaited) before the next starts. A plain function is called right in the
@@ -46,7 +47,9 @@ class Inbox(Generic[V]):
     """A bounded hand-off of ``(key, value)`` pairs from any thread to the event loop."""
 
     def __init__(self, loop: asyncio.AbstractEventLoop, capacity: int, counters: Counters,
-                 on_wake: Callable[[], None]) -> None:
+                 on_wake: Callable[[], None] | None) -> None:
+        """``on_wake`` is called on the loop once per burst; ``None``: never woken (the loop
+        polls with :meth:`take`)."""
         self._loop = loop
         self._items: deque[tuple[str, V]] = deque()
         self._capacity = capacity
@@ -67,7 +70,7 @@ class Inbox(Generic[V]):
                 self._items.popleft()
                 self._counters.dropped += 1
             self._items.append((key, value))
-            if self._wake_pending:
+            if self._wake_pending or self._on_wake is None:
                 return
             self._wake_pending = True
         # The loop may close while zenoh is still delivering: that is shutdown, not an error.
@@ -82,6 +85,7 @@ class Inbox(Generic[V]):
     def _wake(self) -> None:
         with self._lock:
             self._wake_pending = False
+        assert self._on_wake is not None  # only scheduled when there is one
         self._on_wake()
 
     def take(self) -> list[tuple[str, V]]:
@@ -105,22 +109,36 @@ class Delivery(Generic[V]):
     def __init__(self, loop: asyncio.AbstractEventLoop, capacity: int, counters: Counters,
                  handle: ItemHandler[V], *, in_task: bool,
                  spawn: Callable[[Awaitable[None]], asyncio.Task[None]],
-                 on_failure: Callable[[BaseException], None]) -> None:
-        self.inbox: Inbox[V] = Inbox(loop, capacity, counters, self._wake)
+                 on_failure: Callable[[BaseException], None], poll: float = 0.0) -> None:
+        """``poll`` > 0: the inbox never wakes the loop; it is emptied every ``poll`` seconds."""
+        self.inbox: Inbox[V] = Inbox(loop, capacity, counters,
+                                     None if poll > 0.0 else self._wake)
         self._handle = handle
         self._spawn = spawn
         self._on_failure = on_failure
         self._more = asyncio.Event()
         self._task: asyncio.Task[None] | None = None
         self._stopped = False
+        self._loop, self._poll_every = loop, poll
+        self._timer: asyncio.TimerHandle | None = None
         if in_task:
             self._task = spawn(self._pump(None, []))
+        if poll > 0.0:
+            self._timer = loop.call_later(poll, self._poll)
 
     def stop(self) -> None:
-        """Deliver nothing more (idempotent); cancels the task."""
+        """Deliver nothing more (idempotent); cancels the task and the poll."""
         self._stopped = True
         if self._task is not None:
             self._task.cancel()
+        if self._timer is not None:
+            self._timer.cancel()
+
+    def _poll(self) -> None:
+        if self._stopped:
+            return
+        self._timer = self._loop.call_later(self._poll_every, self._poll)
+        self._wake()
 
     def _wake(self) -> None:
         if self._stopped:

@@ -614,3 +614,23 @@ def test_subscribers_in_one_process_share_one_decoded_message() -> None:
             assert bus.statistics().total().invalid == 1
 
     run(body())
+
+
+def test_a_polled_subscription_never_wakes_the_loop_but_is_emptied_on_its_timer() -> None:
+    # Heartbeats can wait a tenth of a second: zenoh's thread only queues them, and the loop
+    # reads the queue on a timer, in order, each message decoded and counted as usual.
+    async def body() -> None:
+        _net, alice, bob = pair()
+        later, soon = Collector(), Collector()
+        bob.subscribe(READY, later, poll=3600.0)
+        bob.subscribe(COMMAND, soon, poll=0.01)
+        for k in range(3):
+            alice.publish(READY, ready(k))
+            alice.publish(COMMAND, Command(term=1, round=k, assignments=[]))
+        got = await soon.until(3)
+        await settle(bob)  # a woken subscription's round trip: the polled one was not woken
+        assert [c.round for c in got] == [0, 1, 2]
+        assert later.items == []
+        assert bob.statistics().topics[READY.pattern(RUN)].received == 3
+
+    run(body())
