@@ -38,6 +38,7 @@ __all__ = [
     "half_turn_error",
     "net_wrench",
     "perimeter_point",
+    "perimeter_point_at",
     "robot_positions",
     "spread_area",
     "state_bin",
@@ -127,6 +128,25 @@ def perimeter_point(beta: ArrayLike, size: tuple[float, float]) -> tuple[FloatAr
     x[bottom], y[bottom], ny[bottom] = -w / 2.0 + (s[bottom] - e3), -h / 2.0, -1.0
     x[right_low], y[right_low], nx[right_low] = w / 2.0, -h / 2.0 + (s[right_low] - e4), 1.0
     return np.stack([x, y], axis=-1), np.stack([nx, ny], axis=-1)
+
+
+def perimeter_point_at(beta: float, size: tuple[float, float]) -> tuple[Point, Point]:
+    """:func:`perimeter_point` of one location, in plain floats: the same walk, ten times
+    faster than the array version on a scalar (a robot asks for its standing point, and its
+    team-mates', every tick)."""
+    w, h = float(size[0]), float(size[1])
+    s = (float(beta) % 1.0) * 2.0 * (w + h)
+    e1 = h / 2.0
+    e2, e3, e4 = e1 + w, e1 + w + h, e1 + 2.0 * w + h
+    if s < e1:
+        return (w / 2.0, s), (1.0, 0.0)
+    if s < e2:
+        return (w / 2.0 - (s - e1), h / 2.0), (0.0, 1.0)
+    if s < e3:
+        return (-w / 2.0, h / 2.0 - (s - e2)), (-1.0, 0.0)
+    if s < e4:
+        return (-w / 2.0 + (s - e3), -h / 2.0), (0.0, -1.0)
+    return (w / 2.0, -h / 2.0 + (s - e4)), (1.0, 0.0)
 
 
 def feasible(

@@ -14,7 +14,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 from protocol.messages import Obstacle, Pose, SensedRobot
-from world.geometry import Point, perimeter_point, robot_positions
+from world.geometry import Point, perimeter_point_at
 from world.paths import Rect, Zones, plan_path
 
 __all__ = ["Progress", "Target", "box_rect", "nearest_target", "obstacle_rect", "route",
@@ -41,12 +41,10 @@ def obstacle_rect(obstacle: Obstacle) -> Rect:
 
 def stand_target(box: Pose, beta: float, size: tuple[float, float], radius: float) -> Target:
     """Where a robot stands to push at ``beta``, transformed to the world by the box pose."""
-    local = robot_positions(beta, size, radius)
-    _, normal = perimeter_point(beta, size)
+    (px, py), (nx, ny) = perimeter_point_at(beta, size)
     rect = box_rect(box, size)
     c, s = math.cos(box.theta), math.sin(box.theta)
-    nx, ny = float(normal[0]), float(normal[1])
-    return Target(rect.to_world((float(local[0]), float(local[1]))),
+    return Target(rect.to_world((px + radius * nx, py + radius * ny)),
                   (c * nx - s * ny, s * nx + c * ny))
 
 

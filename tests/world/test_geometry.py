@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from world.geometry import alpha_of, state_bin, wrap_angle
+from world.geometry import alpha_of, perimeter_point, perimeter_point_at, state_bin, wrap_angle
 
 
 @pytest.mark.parametrize(("angle", "wrapped"), [
@@ -44,3 +44,17 @@ def test_bins_are_centred_on_the_headings() -> None:
     assert state_bin(0.51 * width, 16) == 1 and state_bin(-0.51 * width, 16) == 15
     assert state_bin(math.pi, 16) == 8 and state_bin(-math.pi, 16) == 8
     assert {state_bin(a, 16) for a in np.linspace(-math.pi, math.pi, 1000)} == set(range(16))
+
+
+@pytest.mark.parametrize("size", [(60.0, 40.0), (120.0, 80.0), (50.0, 50.0)])
+def test_the_scalar_perimeter_point_is_the_array_one(size: tuple[float, float]) -> None:
+    # Every face, every corner (a corner belongs to the face the walk leaves), and betas
+    # outside [0, 1) that wrap.
+    w, h = size
+    corners = np.array([h / 2, h / 2 + w, 1.5 * h + w, 1.5 * h + 2 * w]) / (2 * (w + h))
+    betas = np.concatenate([np.linspace(-1.0, 2.0, 301), corners, corners - 1e-12, [0.0, 1.0]])
+    points, normals = perimeter_point(betas, size)
+    for beta, point, normal in zip(betas, points, normals, strict=True):
+        got_point, got_normal = perimeter_point_at(float(beta), size)
+        assert got_point == pytest.approx(tuple(point), abs=1e-9)
+        assert got_normal == tuple(normal)
