@@ -298,6 +298,11 @@ def scale(r: Runner) -> Result:
             figs.append(Figure("scale", f"growth of {what} with N, {placement} (k of N^k)",
                                None if k is None else [k], "", "≤ 1 (linear)", 1.0, False,
                                loads))
+        # Not a goal of its own: what the machine spends per sim second, all processes, which
+        # is what the wall time per round follows once the cores are full.
+        k = growth(mine, "cpu_per_sim_s")
+        figs.append(Figure("scale", f"growth of CPU per sim s with N, {placement} (k of N^k)",
+                           None if k is None else [k], "", loads=loads))
     return figs, table(rows)
 
 

@@ -6,7 +6,8 @@ For each N and placement it runs ``boxpush run SCENARIO --speed max --placement 
 * from the summary: success, wall time, sim time, rounds to the goal;
 * from ``/proc``, sampled twice a second while the run lasts: CPU seconds and resident memory of
   every process of the run (found by its ``--run NAME`` / the router's endpoint), so CPU per
-  agent (a container's CPU is shared out over its agents) and memory of all processes at peak;
+  agent (a container's CPU is shared out over its agents), the CPU seconds of all of them per
+  sim second (start-up included) and memory of all processes at peak;
 * from the run's MCAP: messages per second through the router (every message crosses it once on
   its way to the recorder), and the learner's answer time, from each ``StrategyRequest`` sent to
   its ``Advice`` sent (header wall times of the same term and round).
@@ -162,6 +163,7 @@ def run_one(n: int, placement: str, seed: int, folder: Path) -> dict[str, Any]:
         "rounds": summary.get("rounds"),
         "wall_per_round_s": round(wall / summary["rounds"], 2) if summary.get("rounds") else None,
         "cores": cpu_per_agent(sampler.cpu, elapsed),
+        "cpu_per_sim_s": round(sum(c for _, c in sampler.cpu.values()) / sim, 3) if sim else None,
         "processes": len(sampler.cpu), "memory_mb": round(sampler.peak_rss / 1e6),
         "load": round((load + os.getloadavg()[0]) / 2, 2),
     }
@@ -180,15 +182,16 @@ def growth(rows: list[dict[str, Any]], key: str) -> float | None:
     return round(math.log(v1 / v0) / math.log(n1 / n0), 2)
 
 
-GROWTH_KEYS = ("wall_s", "sim_per_wall", "msgs_per_s", "msgs_per_sim_s", "memory_mb",
-               "decision_ms", "rounds", "wall_per_round_s")
+GROWTH_KEYS = ("wall_s", "sim_per_wall", "msgs_per_s", "msgs_per_sim_s", "cpu_per_sim_s",
+               "memory_mb", "decision_ms", "rounds", "wall_per_round_s")
 
 
 def table(rows: list[dict[str, Any]]) -> str:
     """The markdown table, then how each figure grows with N per placement."""
     head = ("| N | placement | success | wall s | sim s | sim s / wall s | msgs/s (router) "
-            "| msgs / sim s | cores: world, vision, learner, recorder, router, per robot "
-            "| memory MB | learner answer ms | rounds | wall s / round | load |")
+            "| msgs / sim s | CPU s / sim s "
+            "| cores: world, vision, learner, recorder, router, per robot | memory MB "
+            "| learner answer ms | rounds | wall s / round | load |")
     lines = [head, "|" + "---|" * head.count(" | ") + "---|"]
     for r in rows:
         c = r["cores"]
@@ -197,7 +200,8 @@ def table(rows: list[dict[str, Any]]) -> str:
         lines.append(
             f"| {r['robots']} | {r['placement']} | {'yes' if r['success'] else 'NO'} "
             f"| {r['wall_s']} | {r['sim_s']} | {r['sim_per_wall']} | {r.get('msgs_per_s')} "
-            f"| {r.get('msgs_per_sim_s')} | {cores} | {r['memory_mb']} "
+            f"| {r.get('msgs_per_sim_s')} | {r.get('cpu_per_sim_s')} | {cores} "
+            f"| {r['memory_mb']} "
             f"| {r.get('decision_ms')} | {r['rounds']} | {r['wall_per_round_s']} "
             f"| {r['load']} |")
     lines += ["", "Growth with N (exponent k of value ~ N^k, smallest to largest N; "
