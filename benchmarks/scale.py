@@ -4,10 +4,12 @@ For each N and placement it runs ``boxpush run SCENARIO --speed max --placement 
 (``paper`` for 3 robots, ``swarm-N`` otherwise) and reads:
 
 * from the summary: success, wall time, sim time, rounds to the goal;
-* from ``/proc``, sampled twice a second while the run lasts: CPU seconds and resident memory of
-  every process of the run (found by its ``--run NAME`` / the router's endpoint), so CPU per
-  agent (a container's CPU is shared out over its agents), the CPU seconds of all of them per
-  sim second (start-up included) and memory of all processes at peak;
+* from ``/proc``, sampled four times a second while the run lasts: CPU seconds and resident
+  memory of every process of the run (found by its ``--run NAME`` / the router's endpoint). CPU
+  is counted *while the world steps*, from its first to its last logged ``Sense`` (start-up,
+  ~1 s of imports per process, would otherwise be most of a 3-robot run's CPU and flatten the
+  growth): the cores each agent used (a container's CPU is shared out over its agents), the
+  CPU seconds of all of them per sim second, and memory of all processes at peak;
 * from the run's MCAP: messages per second through the router (every message crosses it once on
   its way to the recorder), and the learner's answer time, from each ``StrategyRequest`` sent to
   its ``Advice`` sent (header wall times of the same term and round).
@@ -21,6 +23,7 @@ Growth with N is given as the exponent k of ``value ~ N^k`` between the smallest
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import os
@@ -52,6 +55,8 @@ class ProcSampler:
     def __init__(self, needles: tuple[str, ...]) -> None:
         self._needles = needles
         self.cpu: dict[int, tuple[str, float]] = {}  # pid → (name, CPU s at last sample)
+        #: (time.time(), CPU s of each process seen so far) at each sample: CPU over a window
+        self.history: list[tuple[float, dict[int, float]]] = []
         self.peak_rss = 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, daemon=True)
@@ -65,12 +70,22 @@ class ProcSampler:
         self._thread.join()
 
     def _loop(self) -> None:
-        while not self._stop.wait(0.5):  # a sampling period, not synchronisation
+        while not self._stop.wait(0.25):  # a sampling period, not synchronisation
             rss = 0
             for pid, name, cpu, mem in self._scan():
                 self.cpu[pid] = (name, cpu)
                 rss += mem
+            self.history.append((time.time(), {p: c for p, (_, c) in self.cpu.items()}))
             self.peak_rss = max(self.peak_rss, rss)
+
+    def cpu_between(self, start: float, end: float) -> dict[int, tuple[str, float]] | None:
+        """Per process (name, CPU seconds) between two ``time.time()`` instants (linear between
+        samples), or None when the samples do not cover the window."""
+        h = self.history
+        if len(h) < 2 or start < h[0][0] or end > h[-1][0] or end <= start:
+            return None
+        return {pid: (name, _at(h, pid, end) - _at(h, pid, start))
+                for pid, (name, _) in self.cpu.items()}
 
     def _scan(self) -> list[tuple[int, str, float, int]]:
         found = []
@@ -88,6 +103,16 @@ class ProcSampler:
             except (OSError, IndexError, ValueError):
                 continue  # the process ended meanwhile
         return found
+
+
+def _at(history: list[tuple[float, dict[int, float]]], pid: int, t: float) -> float:
+    """Process ``pid``'s CPU seconds at ``t``, interpolated between the samples around it (0
+    before it was first seen; its last figure after it ended)."""
+    for (t0, c0), (t1, c1) in itertools.pairwise(history):
+        if t0 <= t <= t1:
+            a, b = c0.get(pid, 0.0), c1.get(pid, c0.get(pid, 0.0))
+            return a + (b - a) * ((t - t0) / (t1 - t0) if t1 > t0 else 0.0)
+    raise ValueError("t outside the samples")
 
 
 def process_name(cmdline: str) -> str:
@@ -120,10 +145,16 @@ def from_log(path: Path, span: float) -> dict[str, Any]:
     requests: dict[tuple[int, int], float] = {}
     answers: list[float] = []
     count = 0
+    first: tuple[int, float] | None = None  # (log time ns, sim time) of the first Sense
+    last: tuple[int, float] | None = None  # and of the last
     with path.open("rb") as f:
         for schema, _channel, message in make_reader(f).iter_messages(log_time_order=False):
             count += 1
             name = schema.name if schema is not None else ""
+            if name == "Sense":
+                sense = (message.log_time, float(json.loads(message.data)["header"]["sim_time"]))
+                first = sense if first is None or sense < first else first
+                last = sense if last is None or sense > last else last
             if name not in ("StrategyRequest", "Advice"):
                 continue
             msg = json.loads(message.data)
@@ -133,7 +164,9 @@ def from_log(path: Path, span: float) -> dict[str, Any]:
             elif key in requests:
                 answers.append(1000.0 * (sent - requests.pop(key)))
     return {"messages": count, "msgs_per_s": round(count / span) if span else None,
-            "decision_ms": round(statistics.median(answers), 2) if answers else None}
+            "decision_ms": round(statistics.median(answers), 2) if answers else None,
+            "stepping": None if first is None or last is None or last[1] <= first[1] else
+            (first[0] / 1e9, last[0] / 1e9, last[1] - first[1])}
 
 
 def run_one(n: int, placement: str, seed: int, folder: Path) -> dict[str, Any]:
@@ -162,14 +195,20 @@ def run_one(n: int, placement: str, seed: int, folder: Path) -> dict[str, Any]:
         "sim_per_wall": round(sim / wall, 2) if wall else None,
         "rounds": summary.get("rounds"),
         "wall_per_round_s": round(wall / summary["rounds"], 2) if summary.get("rounds") else None,
-        "cores": cpu_per_agent(sampler.cpu, elapsed),
-        "cpu_per_sim_s": round(sum(c for _, c in sampler.cpu.values()) / sim, 3) if sim else None,
+        "cores": cpu_per_agent(sampler.cpu, elapsed),  # replaced below by the stepping window
         "processes": len(sampler.cpu), "memory_mb": round(sampler.peak_rss / 1e6),
         "load": round((load + os.getloadavg()[0]) / 2, 2),
     }
     if out.exists():
         row |= from_log(out, wall)
         row["msgs_per_sim_s"] = round(row["messages"] / sim) if sim else None
+        stepping = row.pop("stepping")
+        if stepping is not None:
+            began_at, ended_at, sim_span = stepping
+            cpu = sampler.cpu_between(began_at, ended_at)
+            if cpu is not None:
+                row["cores"] = cpu_per_agent(cpu, ended_at - began_at)
+                row["cpu_per_sim_s"] = round(sum(c for _, c in cpu.values()) / sim_span, 3)
     return row
 
 
