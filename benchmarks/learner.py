@@ -54,11 +54,13 @@ def random_states(n: int, seed: int, obstacles: bool) -> list[TaskState]:
 
 
 def experienced_kb(params: LearnerParams, seed: int) -> KnowledgeBase:
-    """A knowledge base with Q values and visits everywhere, like one after a long run."""
+    """A knowledge base with Q values and visits everywhere, like one after a long run, and the
+    robots standing at contacts of the last round (so every proposal's walk is counted)."""
     rng = np.random.default_rng(seed)
     fresh = KnowledgeBase.fresh(params)
     return KnowledgeBase(rng.normal(0, 5, fresh.shape), rng.integers(0, 20, fresh.shape),
-                         fresh.dynamics, fresh.arbiter)
+                         fresh.dynamics, fresh.arbiter,
+                         formation=tuple(rng.random(len(ROBOTS)).tolist()))
 
 
 def timed(fn: Callable[[], object]) -> float:

@@ -22,7 +22,6 @@ eq. 4's fitness, which is cheap and deterministic).
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Sequence
 
@@ -32,10 +31,9 @@ from numpy.typing import NDArray
 from agents.learner import ga
 from agents.learner.params import BETA_BITS, FormationParams, GAParams
 
-__all__ = ["codes_of", "moved", "round_factor", "stay_genes", "walk"]
+__all__ = ["codes_of", "moved", "round_factor", "round_factors", "stay_genes", "walk",
+           "walks"]
 
-#: Up to this many robots ``moved`` matches contacts exactly (n! orders); beyond, by sorting.
-_EXACT = 6
 #: Passes of the coordinate ascent over the robots' θ codes.
 _PASSES = 4
 
@@ -54,20 +52,30 @@ def walk(current: Sequence[float], betas: Sequence[float], params: FormationPara
     under the best matching of ``betas`` onto the ``current`` contacts, as a share of half the
     perimeter (the furthest a contact can be). 0 when every contact is within
     ``params.tolerance`` of one; 1 when nothing is known of where they stand. The robots are
-    interchangeable (the leader matches them to contacts), so the best matching counts."""
-    if not current or len(current) != len(betas):
-        return 1.0
+    interchangeable (the leader matches them to contacts), so the best matching counts.
 
-    def gap(a: float, b: float) -> float:
-        d = abs(a - b) % 1.0
-        return min(d, 1.0 - d)
+    The matching that minimises the longest arc between points on a circle can be taken to keep
+    their cyclic order, so it is one of the n rotations of the sorted contacts against the
+    sorted targets: n² gaps for any team (the tests check it against all n! orders). Trying the
+    orders themselves cost 720 of them per call at six robots, ~18 ms of every decision, and
+    sorting alone, without the rotations, charged a formation shifted across β = 0 a full walk.
+    """
+    return float(walks(current, [betas], params)[0])
 
-    if len(betas) <= _EXACT:
-        longest = min(max(gap(c, b) for c, b in zip(current, order, strict=True))
-                      for order in itertools.permutations(betas))
-    else:
-        longest = max(gap(c, b) for c, b in zip(sorted(current), sorted(betas), strict=True))
-    return 0.0 if longest <= params.tolerance else min(1.0, 2.0 * longest)
+
+def walks(current: Sequence[float], rows: Sequence[Sequence[float]] | NDArray[np.float64],
+          params: FormationParams) -> NDArray[np.float64]:
+    """:func:`walk` for every formation (row of β) in ``rows`` at once."""
+    targets = np.asarray(rows, dtype=np.float64)
+    n = targets.shape[1] if targets.ndim == 2 else 0
+    if not current or len(current) != n:
+        return np.ones(len(targets))
+    here = np.sort(np.mod(np.asarray(current, dtype=np.float64), 1.0))
+    there = np.sort(np.mod(targets, 1.0), axis=1)
+    rotations = (np.arange(n)[:, None] + np.arange(n)[None, :]) % n  # row k: shift by k
+    d = np.abs(here - there[:, rotations]) % 1.0  # (formation, rotation, robot)
+    longest = np.minimum(d, 1.0 - d).max(axis=2).min(axis=1)
+    return np.where(longest <= params.tolerance, 0.0, np.minimum(1.0, 2.0 * longest))
 
 
 def moved(current: Sequence[float], betas: Sequence[float], params: FormationParams) -> bool:
@@ -78,8 +86,14 @@ def moved(current: Sequence[float], betas: Sequence[float], params: FormationPar
 def round_factor(walk_share: float, params: FormationParams) -> float:
     """The share of the round spent pushing, after a walk of ``walk_share`` (see :func:`walk`;
     ``False``/``True`` count as none and the longest)."""
+    return float(round_factors(np.array([float(walk_share)]), params)[0])
+
+
+def round_factors(walk_shares: NDArray[np.float64], params: FormationParams
+                  ) -> NDArray[np.float64]:
+    """:func:`round_factor` of each walk share."""
     push = params.push_time
-    return push / (push + params.overhead + params.move_time * float(walk_share))
+    return np.asarray(push / (push + params.overhead + params.move_time * walk_shares))
 
 
 def stay_genes(t: ga.Tables, lut: NDArray[np.float64], beta_codes: Sequence[int],

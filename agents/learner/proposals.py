@@ -155,9 +155,8 @@ def rl_proposal(state: TaskState, kb: KnowledgeBase, params: LearnerParams, targ
     predicted = np.array([p.reward for p in preds])
     visits = kb.visits[s].astype(np.float64)
     trust = visits / (visits + params.arbiter.visit_prior)
-    factor = np.array([formation.round_factor(formation.walk(kb.formation, row.tolist(),
-                                                               params.formation),
-                                              params.formation) for row in cat.beta])
+    factor = formation.round_factors(
+        formation.walks(kb.formation, cat.beta, params.formation), params.formation)
     value = (trust * (1.0 - params.q.discount) * kb.q[s] + (1.0 - trust) * predicted) * factor
     codes = np.rint(np.mod(cat.beta, 1.0) * ga.CODES).astype(np.int64) % ga.CODES
     allowed = usable[codes].all(axis=1)

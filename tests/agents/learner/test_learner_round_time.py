@@ -15,6 +15,7 @@ Each test failed on the code before its fix:
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -75,6 +76,33 @@ def test_a_walk_is_charged_by_how_far_the_furthest_robot_goes() -> None:
     assert formation.walk([], [0.1], FORMATION) == 1.0  # nowhere known: the longest
     near = formation.round_factor(formation.walk(here, [0.1, 0.5, 0.85], FORMATION), FORMATION)
     assert formation.round_factor(far, FORMATION) < near < formation.round_factor(0.0, FORMATION)
+
+
+def test_the_walk_is_the_best_matching_for_any_team_size() -> None:
+    # Against every order of the targets (n!), for teams of 1-7 robots, some targets near the
+    # current contacts (across beta = 0 too), some anywhere.
+    def gap(a: float, b: float) -> float:
+        d = abs(a - b) % 1.0
+        return min(d, 1.0 - d)
+
+    rng = np.random.default_rng(7)
+    for trial in range(140):
+        n = 1 + trial % 7
+        here = rng.random(n).tolist()
+        there = (np.mod(here + rng.normal(0.0, 0.1, n), 1.0) if trial % 2
+                 else rng.random(n)).tolist()
+        best = min(max(gap(c, b) for c, b in zip(here, order, strict=True))
+                   for order in itertools.permutations(there))
+        expected = 0.0 if best <= FORMATION.tolerance else min(1.0, 2.0 * best)
+        assert formation.walk(here, there, FORMATION) == pytest.approx(expected)
+
+
+def test_a_large_team_shifted_across_beta_zero_barely_walks() -> None:
+    # Twelve robots, every one a step of 0.03 along: sorting alone matched the robot at 0.995
+    # to the target at 0.005's neighbour on the far side and charged a whole walk.
+    here = [(0.995 + k / 12) % 1.0 for k in range(12)]
+    there = [(b + 0.03) % 1.0 for b in here]
+    assert formation.walk(here, there, FORMATION) == pytest.approx(0.06)
 
 
 def test_moved_matches_contacts_whichever_robot_stands_where() -> None:
