@@ -3,7 +3,8 @@
 It answers each ``StrategyRequest`` with an ``Advice`` (the GA proposal, the RL proposal, the
 arbitrator's probabilities and choice, the dynamic model's predictions) and folds each
 ``Experience`` into the knowledge base, which it saves atomically after every update so that a
-restarted learner keeps what was learned.
+restarted learner keeps what was learned (on a worker thread, :mod:`agents.learner.saver`, so
+that the next answer does not wait for the disk).
 
 Nothing is learned twice or lost: the knowledge base records the id (``term/round``) of every
 experience taken in, and a repeat is ignored (the leader resends every experience of its term
@@ -29,11 +30,12 @@ setup (``start``) and in teardown (``end``).
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import logging
 import math
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Literal
@@ -57,6 +59,7 @@ from agents.learner.decide import (
 from agents.learner.dynamics import ExpectedResponse, PushResponse
 from agents.learner.params import LearnerParams, flat_params, with_overrides
 from agents.learner.pending import Pending, load_pending, save_pending
+from agents.learner.saver import BackgroundSaver
 from agents.runtime.agent import Agent, AgentOptions, default_log
 from protocol import messages as m
 from protocol import topics as t
@@ -162,8 +165,10 @@ class LearnerAgent(Agent):
         self._taken = set(self.kb.experiences)
         self._decisions: OrderedDict[tuple[int, int], Pending] = load_pending(self.kb_path)
         self._started = False  # whether the "start" snapshot is out
-        #: Set after every experience learned (tests and tools wait on it).
+        #: Set once an experience learned is in the file (tests and tools wait on it).
         self.learned_one = asyncio.Event()
+        self._saver = BackgroundSaver()
+        self._loop: asyncio.AbstractEventLoop | None = None
         self.answered = 0
         self.learned = 0
         self.refused = 0
@@ -180,6 +185,7 @@ class LearnerAgent(Agent):
 
     async def setup(self) -> None:
         """Build the GA's tables and the catalogue, then listen for requests and experiences."""
+        self._loop = asyncio.get_running_loop()
         self._warm_up()
         self.bus.subscribe(t.STRATEGY_REQUEST, self._on_request)
         self.bus.subscribe(t.EXPERIENCE, self._on_experience)
@@ -211,6 +217,7 @@ class LearnerAgent(Agent):
         if self._bus is not None and not self._ended:
             self._ended = True
             self._snapshot("end")
+        self._saver.close()  # the last knowledge written before the process ends
 
     def effective_params(self) -> dict[str, str]:
         """The ``--param``s plus every learner number as it is used (dotted keys)."""
@@ -275,7 +282,7 @@ class LearnerAgent(Agent):
         while len(self._failed) > REMEMBERED_DECISIONS:
             self._failed.popitem(last=False)
         if failed:
-            knowledge.save(self.kb, self.kb_path)
+            self._save()
 
     def _answer_deferred(self) -> None:
         req, self._deferred = self._deferred, None
@@ -346,8 +353,20 @@ class LearnerAgent(Agent):
         self._taken.add(eid)
         # ``learn`` builds a new base from the learned numbers: carry the episode's ids over.
         self.kb = replace(kb, episode=self.kb.episode, experiences=(*self.kb.experiences, eid))
-        knowledge.save(self.kb, self.kb_path)
-        self.learned_one.set()
+        self._save(self.learned_one.set)
+
+    def _save(self, then: Callable[[], None] | None = None) -> None:
+        """Save the knowledge base as it is now (the write happens on the saver's thread);
+        ``then`` runs on this loop once it is on disk."""
+        loop = self._loop
+
+        def back_on_the_loop() -> None:
+            if then is not None and loop is not None and not loop.is_closed():
+                # The loop may close in between: then nobody waits any more.
+                with contextlib.suppress(RuntimeError):
+                    loop.call_soon_threadsafe(then)
+
+        self._saver.save(knowledge.to_text(self.kb), self.kb_path, back_on_the_loop)
 
     def _experience(self, exp: m.Experience, pending: Pending) -> RoundReport:
         s = self.scenario

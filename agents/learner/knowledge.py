@@ -37,7 +37,7 @@ from agents.learner.dynamics import DynamicModel
 from agents.learner.params import LearnerParams, to_jsonable
 
 __all__ = ["DIR_FSYNC_FAILURES", "FORMAT_VERSION", "KnowledgeBase", "KnowledgeError",
-           "experience_id", "load", "save", "write_atomic"]
+           "experience_id", "load", "save", "to_text", "write_atomic"]
 
 log = logging.getLogger(__name__)
 
@@ -175,11 +175,20 @@ def load(path: str | os.PathLike[str], params: LearnerParams | None = None) -> K
 
 def save(kb: KnowledgeBase, path: str | os.PathLike[str]) -> None:
     """Write atomically: temp file in the same directory, fsync, ``os.replace``, fsync the dir."""
-    write_atomic(json.dumps(kb.to_dict(), allow_nan=False), path)  # dumps fails before disk
+    write_atomic(to_text(kb), path)  # dumps fails before disk
 
 
-def write_atomic(text: str, path: str | os.PathLike[str]) -> None:
-    """Replace ``path`` by ``text`` so that a crash leaves the old file or the new, whole."""
+def to_text(kb: KnowledgeBase) -> str:
+    """The file's text for ``kb`` (strict JSON: a non-finite number is an error here)."""
+    return json.dumps(kb.to_dict(), allow_nan=False)
+
+
+def write_atomic(text: str, path: str | os.PathLike[str], durable: bool = True) -> None:
+    """Replace ``path`` by ``text`` so that a crash leaves the old file or the new, whole.
+
+    ``durable=False`` leaves out the two fsyncs: the file is still whole whenever the process
+    dies (the kernel keeps what was written), but a crash of the machine may lose the write.
+    """
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
@@ -187,12 +196,14 @@ def write_atomic(text: str, path: str | os.PathLike[str]) -> None:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text)
             f.flush()
-            os.fsync(f.fileno())
+            if durable:
+                os.fsync(f.fileno())
         os.replace(tmp, p)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
-    _fsync_dir(p.parent)
+    if durable:
+        _fsync_dir(p.parent)
 
 
 def _fsync_dir(directory: Path) -> None:

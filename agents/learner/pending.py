@@ -4,8 +4,9 @@ An ``Experience`` is learned against the decision the learner made for its (term
 subgoal it aimed at, the state bin, the action it filed the strategy under, and the request's
 situation. A learner killed between its ``Advice`` and the round's ``Experience`` would, on
 restart, no longer know that decision and could not learn the round. So every answered request
-is written here (atomically, like the knowledge base) and a restarted learner reads it back:
-the experience the leader resends is then learned exactly as the uninterrupted learner would.
+is written here (atomically, like the knowledge base, before the advice leaves) and a restarted
+learner reads it back: the experience the leader resends is then learned exactly as the
+uninterrupted learner would.
 """
 
 from __future__ import annotations
@@ -81,8 +82,13 @@ def pending_path(knowledge: Path) -> Path:
 
 
 def save_pending(decisions: OrderedDict[Key, Pending], knowledge: Path) -> None:
-    """Write every open decision (atomically) beside ``knowledge``."""
-    write_atomic(json.dumps([d.to_dict() for d in decisions.values()]), pending_path(knowledge))
+    """Write every open decision (atomically) beside ``knowledge``.
+
+    Not fsynced: the file serves a learner restarted within the running episode, after its
+    process died (which keeps what the kernel was given); a crash of the machine ends the
+    episode and every process of it, and the fsyncs were ~5 ms of each answer's wait."""
+    write_atomic(json.dumps([d.to_dict() for d in decisions.values()]), pending_path(knowledge),
+                 durable=False)
 
 
 def load_pending(knowledge: Path) -> OrderedDict[Key, Pending]:
