@@ -163,19 +163,57 @@ def layout_figures(layouts: list[dict[str, Any]], loads: list[float]) -> list[Fi
             for name, (goal, up, text) in LAYOUT_GOALS.items()]
 
 
+@dataclass(frozen=True)
+class RecorderRound:
+    """What one ``benchmarks.recorder --json`` run printed, read."""
+
+    ratios: dict[int, float]  #: camera_every → recorder / raw writer (median of pairs)
+    bar: float | None  #: the scenarios' rate the recorder must hold (msgs/s)
+    lost: float | None  #: the live recorder's dropped + invalid messages, if it ran
+
+
+def read_recorder(out: str) -> RecorderRound:
+    """One run's lines: the scenarios' rates (a list; what the bar is made of), a row per
+    camera case, and the live recorder's line."""
+    ratios: dict[int, float] = {}
+    bar: float | None = None
+    lost: float | None = None
+    for line in out.strip().splitlines():
+        row = json.loads(line)
+        if not isinstance(row, dict):
+            continue
+        if "camera_every" in row:
+            ratios[int(row["camera_every"])] = float(row["ratio_wall_median_of_pairs"])
+            bar = float(row["peak_per_s"])
+        elif "dropped" in row:
+            lost = float(row["dropped"]) + float(row["invalid"])
+    return RecorderRound(ratios, bar, lost)
+
+
 def recorder(r: Runner) -> Result:
-    """benchmarks.recorder: the recorder against a raw mcap writer, with and without camera."""
+    """benchmarks.recorder: the recorder against a raw mcap writer, with and without camera, and
+    a live recorder process fed at 20x the heaviest shipped scenario's rate (first round only:
+    it runs every shipped scenario for that bar, which later rounds reuse)."""
     size = ["--messages", "30000", "--reps", "3"] if r.quick else ["--messages", "100000",
                                                                     "--reps", "3"]
     ratios: dict[int, list[float]] = {0: [], 1: []}
+    bar: float | None = None
+    lost: list[float] = []
     for _ in range(r.rounds):
-        out = r.program("benchmarks.recorder", "--json", *size)
-        for line in out.strip().splitlines():
-            row = json.loads(line)
-            ratios[int(row["camera_every"])].append(float(row["ratio_wall_median_of_pairs"]))
+        again = [] if bar is None else ["--bar", str(bar), "--live-seconds", "0"]
+        got = read_recorder(r.program("benchmarks.recorder", "--json", *size, *again))
+        for camera_every, ratio in got.ratios.items():
+            ratios.setdefault(camera_every, []).append(ratio)
+        bar = got.bar if got.bar is not None else bar
+        lost += [] if got.lost is None else [got.lost]
     loads = r.take_loads()
-    return [Figure("recorder", f"recorder / raw writer, {what}", ratios[k], "x", "≥ 0.8", 0.8,
-                   True, loads) for k, what in ((0, "control traffic"), (1, "with camera"))], ""
+    figures = [Figure("recorder", f"recorder / raw writer, {what}", ratios[k], "x", "≥ 0.8", 0.8,
+                      True, loads) for k, what in ((0, "control traffic"), (1, "with camera"))]
+    if lost:
+        figures.append(Figure("recorder", f"live recorder fed 20x the heaviest scenario's "
+                              f"{bar or 0:,.0f} msgs/s: dropped or invalid", lost, "", "0",
+                              0.0, False, loads))
+    return figures, ""
 
 
 def physics(r: Runner) -> Result:

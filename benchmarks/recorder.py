@@ -3,7 +3,8 @@ headroom over the heaviest shipped scenario, in one run.
 
     python -m benchmarks.recorder [--messages 200000] [--reps 7] [--camera-every K ...]
                                   [--camera-encoding png|rgb8] [--scenarios NAME ...]
-                                  [--logs F.mcap ...] [--factor 20] [--live-seconds 5] [--json]
+                                  [--logs F.mcap ... | --bar RATE] [--factor 20]
+                                  [--live-seconds 5] [--json]
 
 First the shipped scenarios run (:mod:`benchmarks.scenario_rates`: ``boxpush run NAME --speed
 max``; ``--logs`` reads existing logs instead). The bar is the highest of their peak rates over
@@ -303,12 +304,20 @@ def main(argv: list[str] | None = None) -> int:
                    help="the headroom to hold over the heaviest scenario's peak")
     p.add_argument("--live-seconds", type=float, default=5.0,
                    help="how long the live recorder is fed (0: skip it)")
+    p.add_argument("--bar", type=float, default=None,
+                   help="the rate the bar is (msgs/s), instead of running the scenarios for it "
+                        "(run_all's later rounds reuse the first round's)")
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
-    rates = ([log_rate(path) for path in args.logs] if args.logs
-             else run_scenarios(args.scenarios or list(shipped_scenarios())))
-    peak = round(bar(rates))
-    print(json.dumps([r.to_dict() for r in rates]) if args.json else render_rates(rates))
+    if args.bar is not None:
+        if not args.bar > 0:
+            p.error(f"--bar must be a positive rate, not {args.bar}")
+        peak = round(args.bar)
+    else:
+        rates = ([log_rate(path) for path in args.logs] if args.logs
+                 else run_scenarios(args.scenarios or list(shipped_scenarios())))
+        peak = round(bar(rates))
+        print(json.dumps([r.to_dict() for r in rates]) if args.json else render_rates(rates))
     for camera_every in args.camera_every or [0, 1]:
         payloads = traffic(args.messages, camera_every, args.camera_encoding)
         result: dict[str, object] = {

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from benchmarks.figures import Figure, layout_figures
+from benchmarks.figures import Figure, layout_figures, read_recorder
 
 
 def layout_round(peer: float, routed: float, two: float, rtt: tuple[float, float, float]
@@ -57,3 +57,20 @@ def test_a_benchmark_measured_again_replaces_its_earlier_figures() -> None:
         ("world", "fast", [2.0]), ("world", "new", [3.0]), ("bus", "ratio", [0.5])]
     assert meta["date"] == "2026-12-17 23:19 UTC to 2026-12-21 19:07 UTC"
     assert (meta["load_min"], meta["load_max"]) == (6.0, 12.0)
+
+
+def test_the_recorder_benchmark_output_is_read_past_the_scenarios_rates() -> None:
+    # What `benchmarks.recorder --json` prints: the shipped scenarios' rates (a list), a row per
+    # camera case, the live recorder's line. run_all failed on the list before.
+    out = "\n".join([
+        '[{"name": "paper", "messages": 4371, "peak_per_s": 1269}]',
+        '{"camera_every": 0, "peak_per_s": 1502, "ratio_wall_median_of_pairs": 1.18}',
+        '{"camera_every": 1, "peak_per_s": 1502, "ratio_wall_median_of_pairs": 0.8}',
+        '{"target_per_s": 30040, "sent": 150200, "recorded": 150198, "dropped": 2,'
+        ' "invalid": 0}',
+    ])
+    got = read_recorder(out)
+    assert got.ratios == {0: 1.18, 1: 0.8} and got.bar == 1502.0 and got.lost == 2.0
+    later = read_recorder('{"camera_every": 0, "peak_per_s": 1502, '
+                          '"ratio_wall_median_of_pairs": 0.9}')  # --bar, no live recorder
+    assert later.lost is None and later.ratios == {0: 0.9}
