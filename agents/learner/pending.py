@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 from collections import OrderedDict
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 from agents.learner.arbitrator import Source
@@ -44,6 +45,12 @@ class Pending:
     estimate: float | None = None
     #: The source the advice chose (``ga`` or ``rl``): a round that fails counts against it.
     choice: Source | None = None
+
+    @cached_property
+    def text(self) -> str:
+        """:meth:`to_dict` as JSON, made once: the file is rewritten with every answer, from
+        up to 64 decisions, and encoding them all each time was ~2 ms of the answer's wait."""
+        return json.dumps(self.to_dict())
 
     def to_dict(self) -> dict[str, object]:
         """Plain JSON-able data."""
@@ -87,8 +94,8 @@ def save_pending(decisions: OrderedDict[Key, Pending], knowledge: Path) -> None:
     Not fsynced: the file serves a learner restarted within the running episode, after its
     process died (which keeps what the kernel was given); a crash of the machine ends the
     episode and every process of it, and the fsyncs were ~5 ms of each answer's wait."""
-    write_atomic(json.dumps([d.to_dict() for d in decisions.values()]), pending_path(knowledge),
-                 durable=False)
+    write_atomic("[" + ", ".join(d.text for d in decisions.values()) + "]",
+                 pending_path(knowledge), durable=False)
 
 
 def load_pending(knowledge: Path) -> OrderedDict[Key, Pending]:
