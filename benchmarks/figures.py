@@ -315,33 +315,50 @@ def episodes(r: Runner) -> Result:
 
 
 def scale(r: Runner) -> Result:
-    """benchmarks.scale: the scale table (quick: 3 and 6 robots)."""
-    from benchmarks.scale import growth, table
+    """benchmarks.scale: the scale table, one round per seed (1, 2, …; quick: 3 and 6 robots).
+
+    The growth exponents are taken within each seed's episodes (the same seed for every N and
+    placement) and reported as the median over the seeds with their spread: one episode per N
+    moves with its seed's rounds and the load of its minutes."""
+    from benchmarks.scale import table
 
     robots = ["3", "6"] if r.quick else ["3", "6", "12", "24"]
+    rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "scale.json"
-        r.program("benchmarks.scale", "--robots", *robots, "--json", str(path))
-        rows: list[dict[str, Any]] = json.loads(path.read_text())
+        for seed in range(1, r.rounds + 1):
+            path = Path(tmp) / f"scale-{seed}.json"
+            r.program("benchmarks.scale", "--robots", *robots, "--seed", str(seed), "--json",
+                      str(path))
+            rows += json.loads(path.read_text())
     loads = r.take_loads()
+    seeds = list(dict.fromkeys(x["seed"] for x in rows))
     figs = []
     for placement in ("process", "shared"):
-        mine = [x for x in rows if x["placement"] == placement and x["success"]]
+        mine = [x for x in rows if x["placement"] == placement]
+        good = [x for x in mine if x["success"]]
         figs.append(Figure("scale", f"episodes reaching the goal, {placement}",
-                           [float(len(mine))], "", str(len(robots)), float(len(robots)),
-                           True, loads))
+                           [float(len(good))], "", str(len(mine)), float(len(mine)), True,
+                           loads))
+
         for key, what in (("msgs_per_sim_s", "messages per sim s"),
                           ("wall_per_round_s", "wall time per round")):
-            k = growth(mine, key)
             figs.append(Figure("scale", f"growth of {what} with N, {placement} (k of N^k)",
-                               None if k is None else [k], "", "≤ 1 (linear)", 1.0, False,
+                               _per_seed(good, seeds, key), "", "≤ 1 (linear)", 1.0, False,
                                loads))
         # Not a goal of its own: what the machine spends per sim second, all processes, which
         # is what the wall time per round follows once the cores are full.
-        k = growth(mine, "cpu_per_sim_s")
         figs.append(Figure("scale", f"growth of CPU per sim s with N, {placement} (k of N^k)",
-                           None if k is None else [k], "", loads=loads))
+                           _per_seed(good, seeds, "cpu_per_sim_s"), "", loads=loads))
     return figs, table(rows)
+
+
+def _per_seed(rows: list[dict[str, Any]], seeds: list[int], key: str) -> list[float] | None:
+    """The growth exponent of ``key`` within each seed's rows (None when no seed has one)."""
+    from benchmarks.scale import growth
+
+    ks = [k for seed in seeds
+          if (k := growth([x for x in rows if x["seed"] == seed], key)) is not None]
+    return ks or None
 
 
 BENCHMARKS: dict[str, Callable[[Runner], Result]] = {

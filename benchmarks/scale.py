@@ -227,7 +227,7 @@ GROWTH_KEYS = ("wall_s", "sim_per_wall", "msgs_per_s", "msgs_per_sim_s", "cpu_pe
 
 def table(rows: list[dict[str, Any]]) -> str:
     """The markdown table, then how each figure grows with N per placement."""
-    head = ("| N | placement | success | wall s | sim s | sim s / wall s | msgs/s (router) "
+    head = ("| N | placement | seed | success | wall s | sim s | sim s / wall s | msgs/s (router) "
             "| msgs / sim s | CPU s / sim s "
             "| cores: world, vision, learner, recorder, router, per robot | memory MB "
             "| learner answer ms | rounds | wall s / round | load |")
@@ -237,20 +237,23 @@ def table(rows: list[dict[str, Any]]) -> str:
         cores = ", ".join(f"{c.get(k, 0):.2f}" for k in
                           ("world", "vision", "learner", "recorder", "router", "robot"))
         lines.append(
-            f"| {r['robots']} | {r['placement']} | {'yes' if r['success'] else 'NO'} "
+            f"| {r['robots']} | {r['placement']} | {r.get('seed', '')} "
+            f"| {'yes' if r['success'] else 'NO'} "
             f"| {r['wall_s']} | {r['sim_s']} | {r['sim_per_wall']} | {r.get('msgs_per_s')} "
             f"| {r.get('msgs_per_sim_s')} | {r.get('cpu_per_sim_s')} | {cores} "
             f"| {r['memory_mb']} "
             f"| {r.get('decision_ms')} | {r['rounds']} | {r['wall_per_round_s']} "
             f"| {r['load']} |")
-    lines += ["", "Growth with N (exponent k of value ~ N^k, smallest to largest N; "
-              "k <= 1 is no worse than linear):", ""]
-    lines.append("| placement | " + " | ".join(GROWTH_KEYS) + " |")
-    lines.append("|---|" + "---|" * len(GROWTH_KEYS))
+    lines += ["", "Growth with N (exponent k of value ~ N^k, smallest to largest N of one seed's "
+              "episodes; k <= 1 is no worse than linear):", ""]
+    lines.append("| placement | seed | " + " | ".join(GROWTH_KEYS) + " |")
+    lines.append("|---|---|" + "---|" * len(GROWTH_KEYS))
     for placement in dict.fromkeys(r["placement"] for r in rows):
-        mine = [r for r in rows if r["placement"] == placement and r["success"]]
-        lines.append(f"| {placement} | "
-                     + " | ".join(str(growth(mine, k)) for k in GROWTH_KEYS) + " |")
+        for seed in dict.fromkeys(r.get("seed") for r in rows):
+            mine = [r for r in rows if r["placement"] == placement and r.get("seed") == seed
+                    and r["success"]]
+            lines.append(f"| {placement} | {seed} | "
+                         + " | ".join(str(growth(mine, k)) for k in GROWTH_KEYS) + " |")
     return "\n".join(lines)
 
 

@@ -74,3 +74,21 @@ def test_the_recorder_benchmark_output_is_read_past_the_scenarios_rates() -> Non
     later = read_recorder('{"camera_every": 0, "peak_per_s": 1502, '
                           '"ratio_wall_median_of_pairs": 0.9}')  # --bar, no live recorder
     assert later.lost is None and later.ratios == {0: 0.9}
+
+
+def test_scale_growth_is_taken_within_each_seed() -> None:
+    from benchmarks.figures import _per_seed
+    from benchmarks.scale import table
+
+    def row(n: int, seed: int, per_round: float) -> dict[str, Any]:
+        return {"robots": n, "placement": "shared", "seed": seed, "success": True,
+                "wall_per_round_s": per_round, "wall_s": 1.0, "sim_s": 1.0, "sim_per_wall": 1.0,
+                "cores": {}, "memory_mb": 1, "rounds": 1, "load": 0.0}
+
+    # Seed 1 grows linearly (3 -> 24: x8), seed 2 not at all: mixing the seeds' rows would
+    # pair seed 1's N=3 with seed 2's N=24 and give neither.
+    rows = [row(3, 1, 1.0), row(24, 1, 8.0), row(3, 2, 4.0), row(24, 2, 4.0)]
+    assert _per_seed(rows, [1, 2], "wall_per_round_s") == [1.0, 0.0]
+    assert _per_seed(rows, [1, 2], "msgs_per_sim_s") is None  # no seed has that figure
+    text = table(rows)
+    assert "| shared | 1 | " in text and "| shared | 2 | " in text
