@@ -46,10 +46,16 @@ class BackgroundSaver:
         self.failures = 0
 
     def save(self, text: str, path: Path, then: Callable[[], None] | None = None) -> None:
-        """Write ``text`` to ``path`` soon (after any write already under way)."""
+        """Write ``text`` to ``path`` soon (after any write already under way); once closed,
+        at once on the caller's thread (an experience heard during shutdown is kept too)."""
         with self._lock:
-            if self._closed:
-                raise RuntimeError("the saver is closed")
+            closed = self._closed
+        if closed:
+            write_atomic(text, path)
+            if then is not None:
+                then()
+            return
+        with self._lock:
             queued = path in self._due
             waiting = self._due[path][1] if queued else []
             self._due[path] = (text, waiting if then is None else [*waiting, then])
@@ -70,7 +76,7 @@ class BackgroundSaver:
             log.error("could not save the knowledge base: %s", error)
 
     def close(self) -> None:
-        """Write what is due and stop the thread (idempotent)."""
+        """Write what is due and stop the thread (idempotent); later saves write at once."""
         with self._lock:
             self._closed = True
         self._pool.shutdown(wait=True)

@@ -60,11 +60,12 @@ def test_a_failed_write_is_counted_and_the_next_save_writes(
     assert heard.is_set() and path.read_text() == "kept"
 
 
-def test_close_writes_what_is_due_and_refuses_more(tmp_path: Path) -> None:
+def test_close_writes_what_is_due_and_a_later_save_at_once(tmp_path: Path) -> None:
     saver = BackgroundSaver()
     path = tmp_path / "deep" / "kb.json"
     saver.save('{"rounds": 3}', path)
     saver.close()
     assert path.read_text() == '{"rounds": 3}'
-    with pytest.raises(RuntimeError, match="closed"):
-        saver.save("late", path)
+    heard: list[str] = []
+    saver.save('{"rounds": 4}', path, lambda: heard.append("late"))  # during shutdown
+    assert path.read_text() == '{"rounds": 4}' and heard == ["late"]
