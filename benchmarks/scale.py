@@ -195,20 +195,21 @@ def run_one(n: int, placement: str, seed: int, folder: Path) -> dict[str, Any]:
         "sim_per_wall": round(sim / wall, 2) if wall else None,
         "rounds": summary.get("rounds"),
         "wall_per_round_s": round(wall / summary["rounds"], 2) if summary.get("rounds") else None,
-        "cores": cpu_per_agent(sampler.cpu, elapsed),  # replaced below by the stepping window
         "processes": len(sampler.cpu), "memory_mb": round(sampler.peak_rss / 1e6),
         "load": round((load + os.getloadavg()[0]) / 2, 2),
     }
+    stepping = None
     if out.exists():
         row |= from_log(out, wall)
         row["msgs_per_sim_s"] = round(row["messages"] / sim) if sim else None
         stepping = row.pop("stepping")
-        if stepping is not None:
-            began_at, ended_at, sim_span = stepping
-            cpu = sampler.cpu_between(began_at, ended_at)
-            if cpu is not None:
-                row["cores"] = cpu_per_agent(cpu, ended_at - began_at)
-                row["cpu_per_sim_s"] = round(sum(c for _, c in cpu.values()) / sim_span, 3)
+    cpu = None if stepping is None else sampler.cpu_between(stepping[0], stepping[1])
+    if stepping is not None and cpu is not None:
+        began_at, ended_at, sim_span = stepping
+        row["cores"] = cpu_per_agent(cpu, ended_at - began_at)
+        row["cpu_per_sim_s"] = round(sum(c for _, c in cpu.values()) / sim_span, 3)
+    else:  # no log, or the world never stepped: the whole run, start-up included
+        row["cores"] = cpu_per_agent(sampler.cpu, elapsed)
     return row
 
 

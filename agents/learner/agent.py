@@ -37,6 +37,7 @@ import math
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import replace
+from functools import partial
 from pathlib import Path
 from typing import Literal
 
@@ -168,7 +169,6 @@ class LearnerAgent(Agent):
         #: Set once an experience learned is in the file (tests and tools wait on it).
         self.learned_one = asyncio.Event()
         self._saver = BackgroundSaver()
-        self._loop: asyncio.AbstractEventLoop | None = None
         self.answered = 0
         self.learned = 0
         self.refused = 0
@@ -185,7 +185,6 @@ class LearnerAgent(Agent):
 
     async def setup(self) -> None:
         """Build the GA's tables and the catalogue, then listen for requests and experiences."""
-        self._loop = asyncio.get_running_loop()
         self._warm_up()
         self.bus.subscribe(t.STRATEGY_REQUEST, self._on_request)
         self.bus.subscribe(t.EXPERIENCE, self._on_experience)
@@ -241,6 +240,7 @@ class LearnerAgent(Agent):
         """Requests answered, experiences learned and taken in, knowledge rounds."""
         return {"answered": self.answered, "learned": self.learned, "rounds": self.kb.rounds,
                 "taken": len(self._taken), "repeated": self.repeated, "failures": self.failures,
+                "save_failures": self._saver.failures,
                 "strategy": self.strategy,
                 "refused": self.refused, "fenced": self.fenced}
 
@@ -358,15 +358,16 @@ class LearnerAgent(Agent):
     def _save(self, then: Callable[[], None] | None = None) -> None:
         """Save the knowledge base as it is now (the write happens on the saver's thread);
         ``then`` runs on this loop once it is on disk."""
-        loop = self._loop
+        loop = asyncio.get_running_loop()
 
-        def back_on_the_loop() -> None:
-            if then is not None and loop is not None and not loop.is_closed():
+        def back_on_the_loop(call: Callable[[], None]) -> None:
+            if not loop.is_closed():
                 # The loop may close in between: then nobody waits any more.
                 with contextlib.suppress(RuntimeError):
-                    loop.call_soon_threadsafe(then)
+                    loop.call_soon_threadsafe(call)
 
-        self._saver.save(knowledge.to_text(self.kb), self.kb_path, back_on_the_loop)
+        self._saver.save(knowledge.to_text(self.kb), self.kb_path,
+                         None if then is None else partial(back_on_the_loop, then))
 
     def _experience(self, exp: m.Experience, pending: Pending) -> RoundReport:
         s = self.scenario

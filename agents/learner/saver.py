@@ -34,7 +34,8 @@ class BackgroundSaver:
 
     A save's ``then`` runs on the worker thread once a write at least as new as it is complete
     (the learner hops back to its loop from there); a failed write is logged and counted in
-    ``failures``, and the next save of that file tries again.
+    ``failures`` (the callbacks waiting on it are not run), and the next save of that file tries
+    again.
     """
 
     def __init__(self) -> None:
@@ -50,17 +51,16 @@ class BackgroundSaver:
         at once on the caller's thread (an experience heard during shutdown is kept too)."""
         with self._lock:
             closed = self._closed
+            if not closed:
+                queued = path in self._due
+                waiting = self._due[path][1] if queued else []
+                self._due[path] = (text, waiting if then is None else [*waiting, then])
+                if not queued:
+                    self._pool.submit(self._write, path).add_done_callback(self._report)
         if closed:
             write_atomic(text, path)
             if then is not None:
                 then()
-            return
-        with self._lock:
-            queued = path in self._due
-            waiting = self._due[path][1] if queued else []
-            self._due[path] = (text, waiting if then is None else [*waiting, then])
-        if not queued:
-            self._pool.submit(self._write, path).add_done_callback(self._report)
 
     def _write(self, path: Path) -> None:
         with self._lock:
