@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import json
 import math
 import os
@@ -87,6 +88,15 @@ def start_agents(placement: str, members: list[list[str]]) -> list[subprocess.Po
     return [container(members)]
 
 
+def process_names(placement: str, robots: list[str]) -> list[str]:
+    """What each process of :func:`start_agents` runs, in its order (for error messages)."""
+    if placement == "process":
+        return ["world", *robots]
+    if placement == "shared":
+        return ["world", f"the container of {len(robots)} robots"]
+    return [f"the container of the world and {len(robots)} robots"]
+
+
 @dataclass
 class Marks:
     """The world's heartbeats: (wall time, sim time, info) each."""
@@ -108,8 +118,36 @@ class Marks:
                 for p in PHASES}
 
 
-async def follow(bus: Bus, sim_seconds: float) -> Marks:
-    """Collect the world's heartbeats until ``sim_seconds`` past the warm-up."""
+class AgentDied(RuntimeError):
+    """A process of the measured run exited while the benchmark waited for it."""
+
+
+#: Wall seconds between looks at the run's processes while waiting (a watchdog, not a sync).
+WATCH_S = 0.5
+
+
+async def watched(done: asyncio.Event, procs: dict[str, subprocess.Popen[bytes]],
+                  within: float, waiting_for: str) -> None:
+    """Wait for ``done``; raise :class:`AgentDied` naming the first of ``procs`` to exit
+    meanwhile (the world would otherwise wait for it, and this for the world, until
+    ``within``), or ``TimeoutError`` after ``within`` wall seconds."""
+    deadline = time.monotonic() + within
+    while not done.is_set():
+        dead = {name: p.returncode for name, p in procs.items() if p.poll() is not None}
+        if dead:
+            names = ", ".join(f"{n} (exit {code})" for n, code in dead.items())
+            raise AgentDied(f"{names} exited while waiting for {waiting_for}")
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise TimeoutError(f"no {waiting_for} within {within:g} s")
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(done.wait(), min(WATCH_S, left))
+
+
+async def follow(bus: Bus, sim_seconds: float,
+                 procs: dict[str, subprocess.Popen[bytes]] | None = None) -> Marks:
+    """Collect the world's heartbeats until ``sim_seconds`` past the warm-up (failing at once
+    if one of ``procs`` dies)."""
     marks = Marks([])
     done = asyncio.Event()
 
@@ -124,12 +162,13 @@ async def follow(bus: Bus, sim_seconds: float) -> Marks:
             done.set()
 
     sub = bus.subscribe(t.HEARTBEAT, on_heartbeat, id="world")
-    await asyncio.wait_for(done.wait(), 900)
+    await watched(done, procs or {}, 900, f"{sim_seconds:g} sim s of the world")
     sub.close()
     return marks
 
 
-async def trace(bus: Bus, robots: list[str], ticks: int) -> dict[str, float]:
+async def trace(bus: Bus, robots: list[str], ticks: int,
+                procs: dict[str, subprocess.Popen[bytes]] | None = None) -> dict[str, float]:
     """Medians over ``ticks`` ticks, in ms from the tick's first ``Sense``: the last Sense out,
     each robot's Drive out (first and last robot), and the next tick's first Sense."""
     senses: dict[int, list[float]] = {}
@@ -145,7 +184,7 @@ async def trace(bus: Bus, robots: list[str], ticks: int) -> dict[str, float]:
         drives.setdefault(msg.tick, []).append(msg.header.wall_time)
 
     subs = [bus.subscribe(t.SENSE, on_sense), bus.subscribe(t.DRIVE, on_drive)]
-    await asyncio.wait_for(done.wait(), 300)
+    await watched(done, procs or {}, 300, f"{ticks} traced ticks")
     for sub in subs:
         sub.close()
     rows = []
@@ -176,11 +215,13 @@ async def measure_processes(scenario: Path, sim_seconds: float, placement: str,
             bus.subscribe_raw(topic.pattern(RUN), lambda key, payload: None)
     load = os.getloadavg()[0]
     try:
-        marks = await follow(bus, sim_seconds)
+        running = {"router": router} | dict(zip(process_names(placement, robots), procs,
+                                                    strict=True))
+        marks = await follow(bus, sim_seconds, running)
         result: dict[str, Any] = {"rate": marks.rate(), "phases_ms": marks.phases_ms()}
         result["load"] = round((load + os.getloadavg()[0]) / 2, 2)
         if trace_ticks:
-            result["trace_ms"] = await trace(bus, robots, trace_ticks)
+            result["trace_ms"] = await trace(bus, robots, trace_ticks, running)
     finally:
         bus.close()
         for p in [*procs, router]:
