@@ -18,6 +18,7 @@ is silent on the cost of changing strategies; its rounds assume the robots are a
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 
@@ -27,7 +28,7 @@ from numpy.typing import NDArray
 from agents.learner import formation, ga, qlearning
 from agents.learner.dynamics import ExpectedResponse, predict
 from agents.learner.knowledge import KnowledgeBase
-from agents.learner.params import LearnerParams
+from agents.learner.params import GAParams, LearnerParams
 from agents.learner.task import GAProposal, RLProposal, RobotPush, TaskState
 from world.geometry import Point, alpha_of, state_bin
 from world.paths import subgoal
@@ -70,12 +71,11 @@ def seeds(state: TaskState, kb: KnowledgeBase, params: LearnerParams, alpha: flo
           rl_action: int) -> list[tuple[int, ...]]:
     """The GA's first members: the RL proposal, the catalogue actions either side of alpha and
     (unless the box is stuck with it) the last GA strategy that paid off in this state."""
-    t = tables(state, params)
-    cat = catalogue(state, params)
     n = params.q.n_actions
     below = math.floor(alpha % (2 * math.pi) / (2 * math.pi / n)) % n
     actions = dict.fromkeys([rl_action, below, (below + 1) % n])
-    found = [ga.genes_of(t, cat.theta[a], cat.beta[a]) for a in actions]
+    genes = catalogue_genes(state, params)
+    found = [genes[a] for a in actions]
     elite = kb.elites.get(s)
     if elite is not None and len(elite) == len(state.robots) and not state.stagnant:
         found.insert(0, elite)
@@ -92,6 +92,32 @@ def catalogue(state: TaskState, params: LearnerParams) -> qlearning.Catalogue:
     """The Q-learner's catalogue of formations for this box, robot size and team."""
     return qlearning.catalogue(state.box_size, state.robot_radius, len(state.robots),
                                params.push_cone, params.q.n_actions, params.ga)
+
+
+def catalogue_genes(state: TaskState, params: LearnerParams) -> tuple[tuple[int, ...], ...]:
+    """The GA's genes of every catalogue action (the catalogue's formations as GA seeds)."""
+    return _catalogue_genes(state.box_size, state.robot_radius, len(state.robots),
+                            params.push_cone, params.q.n_actions, params.ga)
+
+
+@functools.lru_cache(maxsize=16)
+def _catalogue_genes(size: tuple[float, float], radius: float, n_robots: int, push_cone: float,
+                     n_actions: int, ga_params: GAParams) -> tuple[tuple[int, ...], ...]:
+    # Like the tables and the catalogue it is made from, fixed per geometry: made once, where
+    # every decision made it again (the seeds' three, and all 16 to name a GA formation's
+    # action: a tenth of a decision).
+    t = ga.tables(size, radius, n_robots, push_cone, ga_params.clash_penalty)
+    cat = qlearning.catalogue(size, radius, n_robots, push_cone, n_actions, ga_params)
+    return tuple(ga.genes_of(t, cat.theta[a], cat.beta[a]) for a in range(n_actions))
+
+
+@functools.lru_cache(maxsize=16)
+def _sorted_actions(genes: tuple[tuple[int, ...], ...]) -> dict[tuple[int, ...], int]:
+    """Each catalogue formation, robots sorted, to its (first) action."""
+    found: dict[tuple[int, ...], int] = {}
+    for a, g in enumerate(genes):
+        found.setdefault(tuple(sorted(g)), a)
+    return found
 
 
 def current_codes(state: TaskState, kb: KnowledgeBase, usable: NDArray[np.bool_]
@@ -170,12 +196,7 @@ def rl_proposal(state: TaskState, kb: KnowledgeBase, params: LearnerParams, targ
 
 def catalogued(state: TaskState, params: LearnerParams, genes: Sequence[int]) -> int | None:
     """The catalogue action whose formation the GA's genes are (robots interchangeable)."""
-    t, cat = tables(state, params), catalogue(state, params)
-    mine = sorted(genes)
-    for a in range(params.q.n_actions):
-        if sorted(ga.genes_of(t, cat.theta[a], cat.beta[a])) == mine:
-            return a
-    return None
+    return _sorted_actions(catalogue_genes(state, params)).get(tuple(sorted(genes)))
 
 
 def assign(state: TaskState, thetas: Sequence[float], betas: Sequence[float]

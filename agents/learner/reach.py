@@ -17,6 +17,7 @@ than copying its code. Pure numpy, deterministic.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 
 import numpy as np
@@ -34,12 +35,23 @@ def usable_codes(box: tuple[float, float, float], size: tuple[float, float], rad
                  arena: tuple[float, float], obstacles: Sequence[Rect], margin: float,
                  approach: float, codes: int = 32) -> BoolArray:
     """(codes,) True where a robot can stand at β = k/codes and come straight in to it."""
-    beta = np.arange(codes) / codes
-    stand = box_to_world(box, robot_positions(beta, size, radius))
-    _, normals = perimeter_point(beta, size)
+    local, normals = _contacts(size, radius, codes)
+    stand = box_to_world(box, local)
     out = stand + approach * box_to_world(box, normals, points=False)
     keep = radius + margin
     return np.asarray(_free(stand, arena, obstacles, keep) & _free(out, arena, obstacles, keep))
+
+
+@functools.lru_cache(maxsize=16)
+def _contacts(size: tuple[float, float], radius: float, codes: int
+              ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The standing points and face normals of the β codes in the box frame (fixed per box and
+    robot size, so made once: a twentieth of a decision went to making them again)."""
+    beta = np.arange(codes) / codes
+    local, (_, normals) = robot_positions(beta, size, radius), perimeter_point(beta, size)
+    for array in (local, normals):  # cached and shared: read-only
+        array.setflags(write=False)
+    return local, normals
 
 
 def _free(points: NDArray[np.float64], arena: tuple[float, float], obstacles: Sequence[Rect],

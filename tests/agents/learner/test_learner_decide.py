@@ -164,3 +164,23 @@ def test_same_decision_in_a_fresh_process() -> None:
                          env={"PYTHONHASHSEED": "123", "PATH": ""})
     mine = decide(s, KnowledgeBase.fresh(PARAMS), PARAMS, 11).to_dict()
     assert json.loads(out.stdout) == json.loads(json.dumps(mine))
+
+
+@pytest.mark.parametrize("robots", [ROBOTS, tuple(f"robot-{i}" for i in range(1, 7))])
+def test_every_catalogue_formation_is_named_by_its_action_in_any_robot_order(
+        robots: tuple[str, ...]) -> None:
+    """The genes of the catalogue are made once per geometry; they are the GA's genes of each
+    action's formation, and a formation is found again whatever order its robots come in."""
+    from agents.learner import ga
+    from agents.learner.proposals import catalogue, catalogue_genes, catalogued, tables
+
+    s = state(robots=robots)
+    t, cat, genes = tables(s, PARAMS), catalogue(s, PARAMS), catalogue_genes(s, PARAMS)
+    assert catalogue_genes(s, PARAMS) is genes
+    assert len(genes) == PARAMS.q.n_actions
+    rng = np.random.default_rng(0)
+    for a, g in enumerate(genes):
+        assert g == ga.genes_of(t, cat.theta[a], cat.beta[a])
+        found = catalogued(s, PARAMS, [g[i] for i in rng.permutation(len(g))])
+        assert found is not None and sorted(genes[found]) == sorted(g)
+    assert catalogued(s, PARAMS, [0] * len(robots)) is None  # a formation of its own
