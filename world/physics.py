@@ -112,6 +112,11 @@ def mean_footprint_radius(size: tuple[float, float]) -> float:
     return total / (6.0 * a * b)
 
 
+#: Push shapes remembered (a round's pushes are a few per robot; NaN keys never match, so a
+#: stream of them only fills this up).
+_PUSH_SHAPES = 1024
+
+
 @dataclass
 class _PushPlan:
     """One robot's push for the current tick, precomputed in the box frame."""
@@ -153,6 +158,11 @@ class World:
         self._tick, self._goal = 0, resolved.goal.effective
         self._pending = [e for e in resolved.events if isinstance(e, GoalEvent)]
         self._log = _TickLog()
+        # A push's stand point, contact and direction in the box frame, by (β, θ, force): a
+        # robot sends the same Push every tick of a round, and working them out again (three
+        # small numpy calls) was a sixth of a 24-robot world's busy time.
+        self._push_shapes: dict[tuple[float, float, float],
+                                tuple[Vec2d, Vec2d, Vec2d, float]] = {}
         self._noise_block = -1
         self._noise = np.empty((0, len(self._ids), 3))
         self._friction = s.box.friction * s.box.mass * GRAVITY
@@ -275,13 +285,20 @@ class World:
         _face(control, self._scene.robots[i], math.atan2(vy, vx))
 
     def _push_plan(self, i: int, push: PushCommand) -> _PushPlan:
-        size, robots = self._scenario.box.size, self._scenario.robots
-        stand = robot_positions(push.beta, size, robots.radius)
-        points, _ = perimeter_point(push.beta, size)
-        ok = bool(feasible(push.beta, push.theta, size))
-        force = min(max(push.force, 0.0), robots.max_force) if ok else 0.0
-        return _PushPlan(i, Vec2d(*stand.tolist()), Vec2d(*points.tolist()),
-                         Vec2d(math.cos(push.theta), math.sin(push.theta)), force)
+        key = (push.beta, push.theta, push.force)
+        shape = self._push_shapes.get(key)
+        if shape is None:
+            size, robots = self._scenario.box.size, self._scenario.robots
+            stand = robot_positions(push.beta, size, robots.radius)
+            points, _ = perimeter_point(push.beta, size)
+            ok = bool(feasible(push.beta, push.theta, size))
+            force = min(max(push.force, 0.0), robots.max_force) if ok else 0.0
+            if len(self._push_shapes) >= _PUSH_SHAPES:
+                self._push_shapes.clear()  # a long run's old rounds: start over
+            shape = self._push_shapes[key] = (
+                Vec2d(*stand.tolist()), Vec2d(*points.tolist()),
+                Vec2d(math.cos(push.theta), math.sin(push.theta)), force)
+        return _PushPlan(i, *shape)
 
     def _push_substep(self, plan: _PushPlan) -> None:
         box, max_speed = self._scene.box, self._scenario.robots.max_speed

@@ -80,6 +80,19 @@ def test_same_seed_same_commands_same_trajectory() -> None:
     assert a.snapshot().box.y > 210  # the script did move the box
 
 
+def test_a_push_repeated_or_changed_moves_the_box_as_a_world_that_forgets_it() -> None:
+    """The world keeps each push's box-frame shape between ticks (a robot repeats its Push all
+    round): a world that keeps them and one made to forget them every tick step alike, through
+    pushes held for many ticks, changed, taken back and mixed with drives."""
+    kept, forgetful = make_world(robots=standing(BOTTOM)), make_world(robots=standing(BOTTOM))
+    held = [pushers(kept, BOTTOM, UP)] * 40 + [pushers(kept, BOTTOM[:2], UP + 0.3)] * 30
+    for cmds in [*held, *scripted(5, kept.robot_ids, 200), *held]:
+        forgetful._push_shapes.clear()
+        assert kept.step(cmds) == forgetful.step(cmds)
+    assert kept._push_shapes  # ... and it did keep some
+    assert kept.snapshot().box.y > 210  # the held pushes moved the box
+
+
 def test_different_commands_diverge() -> None:
     a, b = make_world(robots=standing(BOTTOM)), make_world(robots=standing(BOTTOM))
     run(a, pushers(a, BOTTOM, UP), 20)
