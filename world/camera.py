@@ -115,8 +115,7 @@ def render(
     frame = _Frame(scale, scene.arena[1], rows, cols)
     if scene.box_pose is not None:
         _paint_rect(image[..., BOX_CHANNEL], frame, scene.box_pose, scene.box_size)
-    for _, x, y, radius in scene.robots:
-        _paint_disc(image[..., ROBOT_CHANNEL], frame, (x, y), radius)
+    _paint_discs(image[..., ROBOT_CHANNEL], frame, [(x, y, r) for _, x, y, r in scene.robots])
     for cx, cy, w, h in scene.obstacles:
         _paint_rect(image[..., OBSTACLE_CHANNEL], frame, (cx, cy, 0.0), (w, h))
     return _add_noise(image, noise_std, seed) if noise_std > 0.0 else image
@@ -190,6 +189,11 @@ def _paint_rect(
     _blend(plane, window, outside + inside, frame.scale)
 
 
+#: From this many discs on they are painted in one pass (below, one by one is faster: the pass
+#: costs about as much as three windows).
+_BATCH_FROM = 4
+
+
 def _paint_disc(
     plane: Image, frame: _Frame, center: tuple[float, float], radius: float
 ) -> None:
@@ -201,15 +205,64 @@ def _paint_disc(
     _blend(plane, window, np.hypot(xs - center[0], ys - center[1]) - radius, frame.scale)
 
 
+def _paint_discs(
+    plane: Image, frame: _Frame, discs: Sequence[tuple[float, float, float]]
+) -> None:
+    """Paint the coverage of every disc ``(x, y, radius)`` onto ``plane``: from
+    :data:`_BATCH_FROM` discs on, all in one pass.
+
+    Each disc's window is :meth:`_Frame.window`'s, and each pixel's coverage the same sum of the
+    same numbers as painting the discs one by one; but a window per disc costs a dozen numpy
+    calls, and with 24 robots those were most of a frame (1.4 ms of 24 discs against 0.4 ms
+    so). Every window is widened to the largest one (the extra pixels, outside their disc's
+    window, get no coverage) and merged with ``np.maximum.at``, which takes the max over
+    overlapping discs whatever their order."""
+    if len(discs) < _BATCH_FROM:
+        for x, y, radius in discs:
+            _paint_disc(plane, frame, (x, y), radius)
+        return
+    scale, height = frame.scale, frame.arena_height
+    boxes = []
+    for x, y, radius in discs:
+        # The bounds of _Frame.window, on scalars.
+        c0 = max(0, math.floor((x - radius) * scale))
+        c1 = min(frame.cols, math.ceil((x + radius) * scale))
+        r0 = max(0, math.floor((height - (y + radius)) * scale))
+        r1 = min(frame.rows, math.ceil((height - (y - radius)) * scale))
+        if c0 < c1 and r0 < r1:
+            boxes.append((c0, c1, r0, r1, x, y, radius))
+    if not boxes:
+        return
+    left, right, top, bottom = (np.array([b[k] for b in boxes], dtype=np.int64)
+                                for k in range(4))
+    cx, cy, cr = (np.array([b[k] for b in boxes], dtype=np.float64)[:, None, None]
+                  for k in range(4, 7))
+    step = np.arange(int(max((right - left).max(), (bottom - top).max())))
+    cols, rows = left[:, None] + step, top[:, None] + step  # (discs, k) each
+    xs = ((cols + 0.5) / scale)[:, None, :]
+    ys = (height - (rows + 0.5) / scale)[:, :, None]
+    coverage = _coverage(np.hypot(xs - cx, ys - cy) - cr, scale)
+    inside = (rows < bottom[:, None])[:, :, None] & (cols < right[:, None])[:, None, :]
+    coverage[~inside] = 0  # beyond its own window: nothing (and the index is clamped below)
+    at_rows = np.broadcast_to(np.minimum(rows, frame.rows - 1)[:, :, None], coverage.shape)
+    at_cols = np.broadcast_to(np.minimum(cols, frame.cols - 1)[:, None, :], coverage.shape)
+    np.maximum.at(plane, (at_rows, at_cols), coverage)
+
+
 def _blend(
     plane: Image, window: tuple[slice, slice], signed_distance: FloatArray, scale: float
 ) -> None:
     """Turn a signed distance (arena units) into coverage and merge it into ``plane``.
 
     ``max`` rather than a sum, so two bodies of one class that overlap still read as solid."""
-    # Coverage in [0, 1] maps to [0.5, 255.5): truncation rounds and cannot overflow.
-    coverage = (np.clip(0.5 - signed_distance * scale, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+    coverage = _coverage(signed_distance, scale)
     np.maximum(plane[window], coverage, out=plane[window])
+
+
+def _coverage(signed_distance: FloatArray, scale: float) -> Image:
+    """A body's coverage of the pixels ``signed_distance`` (arena units) from its edge."""
+    # Coverage in [0, 1] maps to [0.5, 255.5): truncation rounds and cannot overflow.
+    return (np.clip(0.5 - signed_distance * scale, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
 
 
 def _add_noise(image: Image, noise_std: float, seed: int) -> Image:

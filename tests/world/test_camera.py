@@ -122,6 +122,31 @@ def test_windowed_painting_matches_a_full_frame_reference() -> None:
             assert diff.max() <= 1.0
 
 
+@pytest.mark.parametrize("count", [2, 3, 24])
+@pytest.mark.parametrize("scale", [0.5, 1.0, 0.37])
+def test_many_discs_painted_at_once_match_each_disc_on_the_full_frame(scale: float,
+                                                                      count: int) -> None:
+    """Robots of mixed sizes, overlapping each other and the image's edges, painted one by one
+    (few) or in one pass (many): every pixel is the max over the discs of each disc's coverage
+    evaluated on the whole frame, to the last bit (no fringe lost to a window, none left from
+    another's)."""
+    rng = np.random.default_rng(4)
+    rows, cols = image_shape((800.0, 600.0), scale)
+    xs, ys = pixel_to_world(np.arange(cols) + 0.5, np.arange(rows) + 0.5, scale, 600.0)
+    gx, gy = np.meshgrid(xs, ys)
+    for _ in range(10):
+        robots = [(f"r{i}", float(rng.uniform(-30, 830)), float(rng.uniform(-30, 630)),
+                   float(rng.uniform(3, 25))) for i in range(count)]
+        robots += [("twin", robots[0][1] + 4.0, robots[0][2], robots[0][3])]  # overlapping
+        image = render(CameraScene(arena=(800.0, 600.0), box_pose=None, robots=robots), scale)
+        expected = np.zeros((rows, cols), dtype=np.uint8)
+        for _, rx, ry, r in robots:
+            expected = np.maximum(expected, camera._coverage(np.hypot(gx - rx, gy - ry) - r,
+                                                             scale))
+        assert np.array_equal(image[..., ROBOT_CHANNEL], expected)
+        assert not image[..., BOX_CHANNEL].any() and not image[..., OBSTACLE_CHANNEL].any()
+
+
 def test_edges_are_anti_aliased() -> None:
     box = render(CameraScene(box_pose=(200.3, 150.7, 0.4)))[..., BOX_CHANNEL]
     partial = np.count_nonzero((box > 0) & (box < 255))
