@@ -126,7 +126,7 @@ class AgentDied(RuntimeError):
 WATCH_S = 0.5
 
 
-async def watched(done: asyncio.Event, procs: dict[str, subprocess.Popen[bytes]],
+async def wait_while_alive(done: asyncio.Event, procs: dict[str, subprocess.Popen[bytes]],
                   within: float, waiting_for: str) -> None:
     """Wait for ``done``; raise :class:`AgentDied` naming the first of ``procs`` to exit
     meanwhile (the world would otherwise wait for it, and this for the world, until
@@ -162,7 +162,7 @@ async def follow(bus: Bus, sim_seconds: float,
             done.set()
 
     sub = bus.subscribe(t.HEARTBEAT, on_heartbeat, id="world")
-    await watched(done, procs or {}, 900, f"{sim_seconds:g} sim s of the world")
+    await wait_while_alive(done, procs or {}, 900, f"{sim_seconds:g} sim s of the world")
     sub.close()
     return marks
 
@@ -184,7 +184,7 @@ async def trace(bus: Bus, robots: list[str], ticks: int,
         drives.setdefault(msg.tick, []).append(msg.header.wall_time)
 
     subs = [bus.subscribe(t.SENSE, on_sense), bus.subscribe(t.DRIVE, on_drive)]
-    await watched(done, procs or {}, 300, f"{ticks} traced ticks")
+    await wait_while_alive(done, procs or {}, 300, f"{ticks} traced ticks")
     for sub in subs:
         sub.close()
     rows = []

@@ -5,10 +5,19 @@ from __future__ import annotations
 import asyncio
 import subprocess
 import sys
+from pathlib import Path
+from unittest import mock
 
 import pytest
 
-from benchmarks.world import AgentDied, process_names, watched
+from benchmarks.world import (
+    PLACEMENTS,
+    AgentDied,
+    agent_args,
+    process_names,
+    start_agents,
+    wait_while_alive,
+)
 
 
 def test_a_process_that_dies_is_named_with_its_exit_code() -> None:
@@ -16,7 +25,8 @@ def test_a_process_that_dies_is_named_with_its_exit_code() -> None:
     alive = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(600)"])
     try:
         with pytest.raises(AgentDied, match=r"world \(exit 3\) exited while waiting for ticks"):
-            asyncio.run(watched(asyncio.Event(), {"world": dead, "robot-1": alive}, 600, "ticks"))
+            asyncio.run(wait_while_alive(asyncio.Event(), {"world": dead, "robot-1": alive}, 600,
+                                         "ticks"))
         assert alive.poll() is None  # only the dead one is named; nothing else is touched
     finally:
         alive.kill()
@@ -28,13 +38,29 @@ def test_waiting_ends_when_the_event_is_set() -> None:
     async def body() -> None:
         done = asyncio.Event()
         asyncio.get_running_loop().call_soon(done.set)
-        await watched(done, {}, 600, "ticks")
+        await wait_while_alive(done, {}, 5, "ticks")  # a TimeoutError, not a hang, if it ignores it
 
     asyncio.run(body())
 
 
+def test_nothing_dead_and_nothing_done_is_a_timeout_that_says_what_was_awaited() -> None:
+    with pytest.raises(TimeoutError, match=r"no ticks within 0\.01 s"):
+        asyncio.run(wait_while_alive(asyncio.Event(), {}, 0.01, "ticks"))
+
+
 def test_every_process_of_a_placement_has_a_name() -> None:
+    """One name per process start_agents starts, in its order (it is zipped strictly)."""
     robots = ["robot-1", "robot-2"]
-    assert process_names("process", robots) == ["world", "robot-1", "robot-2"]
-    assert len(process_names("shared", robots)) == 2
-    assert len(process_names("one", robots)) == 1
+    members = agent_args(Path("s.toml"), "tcp/127.0.0.1:1", robots)
+    started: list[list[str]] = []
+    with mock.patch("benchmarks.world.spawn", side_effect=lambda args: started.append(args)):
+        for placement in PLACEMENTS:
+            started.clear()
+            start_agents(placement, members)
+            names = process_names(placement, robots)
+            assert len(names) == len(started)
+            if placement == "process":
+                assert names == ["world", "robot-1", "robot-2"]
+                assert [a[a.index("--id") + 1] for a in started] == names
+            else:
+                assert "container" in names[-1]

@@ -80,16 +80,26 @@ def test_same_seed_same_commands_same_trajectory() -> None:
     assert a.snapshot().box.y > 210  # the script did move the box
 
 
-def test_a_push_repeated_or_changed_moves_the_box_as_a_world_that_forgets_it() -> None:
+def test_a_push_repeated_or_changed_moves_the_box_as_a_world_that_forgets_it(
+        monkeypatch: pytest.MonkeyPatch) -> None:
     """The world keeps each push's box-frame shape between ticks (a robot repeats its Push all
     round): a world that keeps them and one made to forget them every tick step alike, through
-    pushes held for many ticks, changed, taken back and mixed with drives."""
+    pushes held for many ticks, changed in direction or in force only, taken back, mixed with
+    drives, and more of them than it keeps (so it starts over)."""
+    monkeypatch.setattr("world.physics._PUSH_SHAPES", 8)
     kept, forgetful = make_world(robots=standing(BOTTOM)), make_world(robots=standing(BOTTOM))
-    held = [pushers(kept, BOTTOM, UP)] * 40 + [pushers(kept, BOTTOM[:2], UP + 0.3)] * 30
+    max_force = kept.resolved.scenario.robots.max_force
+
+    def at(theta: float, force: float) -> dict[str, RobotCommand]:
+        return {r: PushCommand(b, theta, force) for r, b in zip(kept.robot_ids, BOTTOM,
+                                                                  strict=False)}
+
+    held = ([at(UP, max_force)] * 40 + [at(UP + 0.3, max_force)] * 20
+            + [at(UP + 0.3, 0.25 * max_force)] * 20 + [at(UP, max_force)] * 10)
     for cmds in [*held, *scripted(5, kept.robot_ids, 200), *held]:
         forgetful._push_shapes.clear()
         assert kept.step(cmds) == forgetful.step(cmds)
-    assert kept._push_shapes  # ... and it did keep some
+    assert 0 < len(kept._push_shapes) <= 8  # it kept some, and no more than it may
     assert kept.snapshot().box.y > 210  # the held pushes moved the box
 
 

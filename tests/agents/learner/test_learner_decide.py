@@ -179,8 +179,8 @@ def test_every_catalogue_formation_is_named_by_its_action_in_any_robot_order(
     assert catalogue_genes(s, PARAMS) is genes
     assert len(genes) == PARAMS.q.n_actions
     rng = np.random.default_rng(0)
+    assert len({tuple(sorted(g)) for g in genes}) == len(genes)  # no two actions alike
     for a, g in enumerate(genes):
         assert g == ga.genes_of(t, cat.theta[a], cat.beta[a])
-        found = catalogued(s, PARAMS, [g[i] for i in rng.permutation(len(g))])
-        assert found is not None and sorted(genes[found]) == sorted(g)
+        assert catalogued(s, PARAMS, [g[i] for i in rng.permutation(len(g))]) == a
     assert catalogued(s, PARAMS, [0] * len(robots)) is None  # a formation of its own
