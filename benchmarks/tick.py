@@ -111,6 +111,14 @@ def _matching(pub: zenoh.Publisher) -> bool:
     return bool(getattr(status, "matching", status))
 
 
+class NoReplies(RuntimeError):
+    """A tick went unanswered through every resend: an echo died or cannot be reached."""
+
+
+#: Resends of an unanswered tick (a second apart) before the measurement gives up.
+MAX_RESENDS = 10
+
+
 def tick_raw(session: zenoh.Session, robots: list[str], ticks: int) -> float:
     """Ticks per wall second, raw zenoh: the tick loop runs in zenoh's callback itself (the
     last reply of a tick sends the next one), so nothing but the wire and the router is timed."""
@@ -145,14 +153,17 @@ def tick_raw(session: zenoh.Session, robots: list[str], ticks: int) -> float:
 
     sub = session.declare_subscriber(t.DRIVE.pattern(RUN), on_drive)
     send()
-    seen = -1
+    seen, stuck = -1, 0
     while not done.wait(1.0):  # a watchdog: a tick with no progress for a second is resent
         with lock:
             if state["tick"] == seen:
                 state["got"] = 0
-                resend = True
+                resend, stuck = True, stuck + 1
             else:
-                seen, resend = state["tick"], False
+                seen, resend, stuck = state["tick"], False, 0
+        if stuck >= MAX_RESENDS:
+            raise NoReplies(f"tick {seen} got no full set of replies in {MAX_RESENDS} resends "
+                            f"a second apart: is every echo of {robots} alive?")
         if resend:
             send()
     sub.undeclare()  # type: ignore[no-untyped-call]
@@ -171,7 +182,7 @@ async def tick_bus(endpoint: str, robots: list[str], ticks: int) -> float:
             replies.set_result(None)
 
     bus.subscribe(t.DRIVE, on_drive)
-    begin = 0.0
+    begin, resends = 0.0, 0
     try:
         for k in range(ticks + ticks // 5):
             if k == ticks // 5:
@@ -185,7 +196,12 @@ async def tick_bus(endpoint: str, robots: list[str], ticks: int) -> float:
                     await asyncio.wait_for(asyncio.shield(replies), 1.0)
                     break
                 except TimeoutError:
-                    continue
+                    resends += 1
+                    if resends >= MAX_RESENDS:
+                        raise NoReplies(f"tick {k}: no reply from {sorted(waiting)} in "
+                                        f"{MAX_RESENDS} resends a second apart: is its echo "
+                                        "alive?") from None
+            resends = 0
         return ticks / (time.perf_counter() - begin)
     finally:
         bus.close()
