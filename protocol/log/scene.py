@@ -17,6 +17,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import msgspec
+
 from protocol.messages import GroundTruth
 
 __all__ = ["SCENE_FRAME_ID", "SCENE_SCHEMA", "SCENE_SCHEMA_NAME", "SCENE_TOPIC", "Arena",
@@ -114,4 +116,7 @@ def scene_update(truth: GroundTruth, arena: Arena, leader: str | None,
         _entity(stamp, "goal", cylinders=[_disc(goal.x, goal.y, 2 * arena.robot_radius, 0.5,
                                                 _GOAL)], texts=[_text(goal.x, goal.y, "goal")]),
     ]
-    return json.dumps({"deletions": [], "entities": entities}).encode()
+    # msgspec, not json.dumps: the recorder makes one for every GroundTruth (every tick), and
+    # json.dumps was two thirds of the 1.1 ms it took with 24 robots (the same JSON values; no
+    # spaces between them).
+    return msgspec.json.encode({"deletions": [], "entities": entities})

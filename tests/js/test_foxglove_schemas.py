@@ -74,6 +74,17 @@ def test_the_scene_validates_against_foxglove_scene_update(schemas: dict[str, An
     assert [t["text"] for t in robots["texts"]] == ["robot-1", "robot-2 (leader)", "robot-3"]
     arena_entity = next(e for e in scene["entities"] if e["id"] == "arena")
     assert len(arena_entity["cubes"]) == 1 and arena_entity["lines"][0]["type"] == 1
+    assert scene["entities"][0]["timestamp"] == {"sec": 1_800_000_000, "nsec": 123_456_789}
+
+
+def test_the_scene_carries_every_number_exactly() -> None:
+    """Positions come through the encoder to the last bit (shortest round-trip floats)."""
+    odd = [RobotPose(id=f"robot-{i}", x=0.1 * i + 1e-9, y=1 / 3 + i, theta=0.0)
+           for i in range(1, 25)]
+    payload = scene_update(truth().model_copy(update={"robots": odd}), Arena(), None, 5)
+    robots = next(e for e in json.loads(payload)["entities"] if e["id"] == "robots")
+    assert [(c["pose"]["position"]["x"], c["pose"]["position"]["y"])
+            for c in robots["cylinders"]] == [(r.x, r.y) for r in odd]
 
 
 def test_a_broken_scene_fails_the_schema(schemas: dict[str, Any]) -> None:
