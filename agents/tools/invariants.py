@@ -29,6 +29,9 @@ __all__ = ["CHECKERS", "BeginAfterReady", "Checker", "ClockForward", "Experience
 
 #: Sim seconds of slack around a round's push window (a tick and the settling).
 PUSH_SLACK_S = 0.5
+#: Sim seconds after the Begin's stamp by which a robot's first Push of the round must come
+#: (the Begin's way to it; at --speed max 2 s of sim time are ~45 ms of wall time).
+BEGIN_LATE_S = 2.0
 
 
 class Checker:
@@ -108,15 +111,38 @@ class BeginAfterReady(Checker):
         return self._first
 
 
+@dataclass
+class _PushWindow:
+    """One robot's round: from the Begin's sim time, ``duration`` from when it began pushing."""
+
+    start: float  #: the Begin's sim time (the leader's clock when it sent it)
+    duration: float
+    first: float | None = None  #: the robot's first Push of it, once seen
+
+    def holds(self, t: float) -> bool:
+        """Whether a Push at sim time ``t`` belongs to this round (learning when it began)."""
+        if self.first is None and self.start - PUSH_SLACK_S <= t <= self.start + BEGIN_LATE_S:
+            self.first = t
+        began = self.start if self.first is None else max(self.start, self.first)
+        return self.start - PUSH_SLACK_S <= t <= began + self.duration + PUSH_SLACK_S
+
+
 class PushInRound(Checker):
-    """No Push from a robot outside a round it was commanded in."""
+    """No Push from a robot outside a round it was commanded in.
+
+    A robot pushes for the Begin's ``duration`` from when the Begin reached it (its own sim
+    time), and at ``--speed max`` the world ticks on while the Begin is on its way: a Begin
+    that arrived 0.6 sim s late (about 13 ms of wall time at 45x) moved the robot's last pushes
+    past a window fixed at the Begin's own stamp, and a loaded CI run reported a violation that
+    was none. So each robot's window ends ``duration`` after its first Push of the round, which
+    must come within :data:`BEGIN_LATE_S` of the Begin."""
 
     name = "Push only in its round"
 
     def __init__(self) -> None:
         self.commands: dict[tuple[int, int], m.Command] = {}
-        #: Per robot: (start, end) sim windows of the rounds that began with it assigned.
-        self.windows: dict[str, list[tuple[float, float]]] = {}
+        #: Per robot: the rounds that began with it assigned.
+        self.windows: dict[str, list[_PushWindow]] = {}
         self.part_start: dict[int, float] = {}
         self.pushes = 0
         self._first: str | None = None
@@ -129,7 +155,7 @@ class PushInRound(Checker):
             cmd = self.commands.get((msg.term, msg.round))
             start = msg.header.sim_time
             for a in cmd.assignments if cmd is not None else ():
-                self.windows.setdefault(a.robot, []).append((start, start + msg.duration))
+                self.windows.setdefault(a.robot, []).append(_PushWindow(start, msg.duration))
         elif isinstance(msg, m.Push) and self._first is None:
             self._judge(msg, part)
 
@@ -138,8 +164,8 @@ class PushInRound(Checker):
         if part > 0 and t < self.part_start[part] + 10.0:
             return  # its round may have begun while no recorder was listening
         self.pushes += 1
-        if not any(a - PUSH_SLACK_S <= t <= b + PUSH_SLACK_S
-                   for a, b in self.windows.get(msg.robot, ())):
+        # Every window is asked (no short cut), so each learns its first Push.
+        if not any([w.holds(t) for w in self.windows.get(msg.robot, ())]):
             self._first = f"{msg.robot} pushed at {t:.1f} s (sim) outside any round it was in"
 
     def verdict(self) -> str | None:

@@ -134,6 +134,45 @@ def test_each_invariant_catches_its_violation(tmp_path: Path, spoil: Callable[[L
     assert why in report.violation
 
 
+def _pushes(log: Log, robot: str, *times: float) -> None:
+    for sim in times:
+        log.say(t.PUSH, m.Push(robot=robot, tick=int(sim * 10), beta=0.0, theta=0.0, force=1.0),
+                robot, sim, id=robot)
+
+
+def late_begin(pushes: tuple[float, ...]) -> Log:
+    """A third round whose Begin (12.0 s, 1 s push) reached robot-2 late: its pushes follow."""
+    log = clean()
+    assignments = [m.Assignment(robot=r, theta=0.0, beta=0.2 * i) for i, r in enumerate(TEAM)]
+    log.say(t.COMMAND, m.Command(term=1, round=3, assignments=assignments), "robot-1", 11.0)
+    for robot in TEAM:
+        log.say(t.READY, m.Ready(term=1, round=3, robot=robot), robot, 11.5)
+    log.say(t.BEGIN, m.Begin(term=1, round=3, duration=1.0), "robot-1", 12.0)
+    _pushes(log, "robot-1", 12.1, 12.9)
+    _pushes(log, "robot-2", *pushes)
+    return log
+
+
+def test_a_robot_that_heard_begin_late_pushes_its_duration_from_then(tmp_path: Path) -> None:
+    """A robot pushes for the Begin's duration from when the Begin reached it (its clock): 0.8 s
+    late, its last push at 13.7 s is past the Begin's 12.0 + 1.0 s, and still in its round."""
+    report = check_log(late_begin((12.8, 13.2, 13.7)).write(tmp_path / "r.mcap"))
+    assert report.ok, report.violation
+
+
+@pytest.mark.parametrize(("pushes", "at"), [
+    ((12.6, 13.2, 14.5), "14.5"),  # pushed on past its own duration
+    ((14.5, 15.0), "14.5"),  # began further after the Begin than any Begin takes to arrive
+])
+def test_a_push_past_its_own_round_is_still_a_violation(tmp_path: Path,
+                                                        pushes: tuple[float, ...],
+                                                        at: str) -> None:
+    report = check_log(late_begin(pushes).write(tmp_path / "r.mcap"))
+    assert report.violation is not None
+    assert report.violation.startswith("Push only in its round")
+    assert f"robot-2 pushed at {at} s" in report.violation
+
+
 def test_a_box_short_of_the_goal_is_a_violation_with_its_distance(tmp_path: Path) -> None:
     log = Log()
     truth(log, 0.0, BOX)
