@@ -132,10 +132,11 @@ class PushInRound(Checker):
 
     A robot pushes for the Begin's ``duration`` from when the Begin reached it (its own sim
     time), and at ``--speed max`` the world ticks on while the Begin is on its way: a Begin
-    that arrived 0.6 sim s late (about 13 ms of wall time at 45x) moved the robot's last pushes
-    past a window fixed at the Begin's own stamp, and a loaded CI run reported a violation that
-    was none. So each robot's window ends ``duration`` after its first Push of the round, which
-    must come within :data:`BEGIN_LATE_S` of the Begin."""
+    more than ``PUSH_SLACK_S`` late (0.5 sim s, ~11 ms of wall time at 45x) puts the robot's
+    last pushes past a window fixed at the Begin's own stamp, a violation that is none. (Once,
+    in a loaded CI run, the frozen-leader test reported such a push, 36.4 s; its log was not
+    kept, and 21 runs since did not repeat it.) So each robot's window ends ``duration`` after
+    its first Push of the round, which must come within :data:`BEGIN_LATE_S` of the Begin."""
 
     name = "Push only in its round"
 
