@@ -135,7 +135,7 @@ class PushInRound(Checker):
     more than ``PUSH_SLACK_S`` late (0.5 sim s, ~11 ms of wall time at 45x) puts the robot's
     last pushes past a window fixed at the Begin's own stamp, a violation that is none. (Once,
     in a loaded CI run, the frozen-leader test reported such a push, 36.4 s; its log was not
-    kept, and 21 runs since did not repeat it.) So each robot's window ends ``duration`` after
+    kept, and 30 runs since did not repeat it.) So each robot's window ends ``duration`` after
     its first Push of the round, which must come within :data:`BEGIN_LATE_S` of the Begin."""
 
     name = "Push only in its round"
