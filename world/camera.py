@@ -144,18 +144,16 @@ class _Frame:
     rows: int
     cols: int
 
-    def window(
+    def bounds(
         self, center: tuple[float, float], half_extent: float
-    ) -> tuple[tuple[slice, slice], FloatArray, FloatArray] | None:
-        """Pixel slices of the square around ``center`` and the world coordinates of their
-        pixel centres (a column of ``y`` and a row of ``x``), or ``None`` if off-image.
-
-        Painting only this window is what keeps a frame near a millisecond."""
+    ) -> tuple[int, int, int, int] | None:
+        """Pixel columns ``c0:c1`` and rows ``r0:r1`` of the square around ``center``, clipped
+        to the image, or ``None`` if off-image."""
         # No margin needed for the anti-aliased fringe: coverage is zero half a pixel outside
         # the body, and flooring/ceiling the body's extent already keeps every pixel whose
         # centre is closer than that.
-        # world_to_pixel / pixel_to_world, written out on scalars and one arange per axis:
-        # a frame paints a handful of small windows, so numpy's per-call cost is what counts.
+        # world_to_pixel, written out on scalars: a frame paints a handful of small windows, so
+        # numpy's per-call cost is what counts.
         scale, height = self.scale, self.arena_height
         u0, u1 = (center[0] - half_extent) * scale, (center[0] + half_extent) * scale
         v0 = (height - (center[1] + half_extent)) * scale
@@ -164,6 +162,21 @@ class _Frame:
         r0, r1 = max(0, math.floor(v0)), min(self.rows, math.ceil(v1))
         if c0 >= c1 or r0 >= r1:
             return None
+        return c0, c1, r0, r1
+
+    def window(
+        self, center: tuple[float, float], half_extent: float
+    ) -> tuple[tuple[slice, slice], FloatArray, FloatArray] | None:
+        """Pixel slices of :meth:`bounds` and the world coordinates of their pixel centres (a
+        column of ``y`` and a row of ``x``), or ``None`` if off-image.
+
+        Painting only this window is what keeps a frame near a millisecond."""
+        found = self.bounds(center, half_extent)
+        if found is None:
+            return None
+        c0, c1, r0, r1 = found
+        # pixel_to_world, written out: one arange per axis.
+        scale, height = self.scale, self.arena_height
         xs: FloatArray = (np.arange(c0, c1, dtype=np.float64) + 0.5) / scale
         ys: FloatArray = height - (np.arange(r0, r1, dtype=np.float64) + 0.5) / scale
         return (slice(r0, r1), slice(c0, c1)), ys[:, None], xs[None, :]
@@ -211,7 +224,7 @@ def _paint_discs(
     """Paint the coverage of every disc ``(x, y, radius)`` onto ``plane``: from
     :data:`_BATCH_FROM` discs on, all in one pass.
 
-    Each disc's window is :meth:`_Frame.window`'s, and each pixel's coverage the same sum of the
+    Each disc's window is :meth:`_Frame.bounds`', and each pixel's coverage the same sum of the
     same numbers as painting the discs one by one; but a window per disc costs a dozen numpy
     calls, and with 24 robots those were most of a frame (1.4 ms of 24 discs against 0.4 ms
     so). Every window is widened to the largest one (the extra pixels, outside their disc's
@@ -222,15 +235,8 @@ def _paint_discs(
             _paint_disc(plane, frame, (x, y), radius)
         return
     scale, height = frame.scale, frame.arena_height
-    boxes = []
-    for x, y, radius in discs:
-        # The bounds of _Frame.window, on scalars.
-        c0 = max(0, math.floor((x - radius) * scale))
-        c1 = min(frame.cols, math.ceil((x + radius) * scale))
-        r0 = max(0, math.floor((height - (y + radius)) * scale))
-        r1 = min(frame.rows, math.ceil((height - (y - radius)) * scale))
-        if c0 < c1 and r0 < r1:
-            boxes.append((c0, c1, r0, r1, x, y, radius))
+    boxes = [(*found, x, y, radius) for x, y, radius in discs
+             if (found := frame.bounds((x, y), radius)) is not None]
     if not boxes:
         return
     left, right, top, bottom = (np.array([b[k] for b in boxes], dtype=np.int64)
