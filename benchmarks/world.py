@@ -72,29 +72,28 @@ def agent_args(scenario: Path, endpoint: str, robots: list[str]) -> list[list[st
     return [world, *(["agents.standins:ScriptedRobot", "--id", r, *common] for r in robots)]
 
 
-def start_agents(placement: str, members: list[list[str]]) -> list[subprocess.Popen[bytes]]:
-    """The processes of ``placement`` (see the module docstring)."""
-    def container(group: list[list[str]]) -> subprocess.Popen[bytes]:
+def start_agents(placement: str, members: list[list[str]]
+                 ) -> dict[str, subprocess.Popen[bytes]]:
+    """The processes of ``placement`` (see the module docstring), each by what it runs: an
+    agent's id, or ``container of A..B`` (for error messages)."""
+    def container(group: list[list[str]]) -> tuple[str, subprocess.Popen[bytes]]:
         flags = [a for member in group for a in ("--member", shlex.join(member))]
-        return spawn(["agents.runtime.container", *flags])
+        ids = [_id(member) for member in group]
+        return (f"container of {ids[0]}..{ids[-1]}",
+                spawn(["agents.runtime.container", *flags]))
 
-    def alone(member: list[str]) -> subprocess.Popen[bytes]:
-        return spawn(["agents.runtime.process", *member])
+    def alone(member: list[str]) -> tuple[str, subprocess.Popen[bytes]]:
+        return _id(member), spawn(["agents.runtime.process", *member])
 
     if placement == "process":
-        return [alone(a) for a in members]
+        return dict(alone(a) for a in members)
     if placement == "shared":
-        return [alone(members[0]), container(members[1:])]
-    return [container(members)]
+        return dict([alone(members[0]), container(members[1:])])
+    return dict([container(members)])
 
 
-def process_names(placement: str, robots: list[str]) -> list[str]:
-    """What each process of :func:`start_agents` runs, in its order (for error messages)."""
-    if placement == "process":
-        return ["world", *robots]
-    if placement == "shared":
-        return ["world", f"the container of {len(robots)} robots"]
-    return [f"the container of the world and {len(robots)} robots"]
+def _id(member: list[str]) -> str:
+    return member[member.index("--id") + 1]
 
 
 @dataclass
@@ -215,8 +214,7 @@ async def measure_processes(scenario: Path, sim_seconds: float, placement: str,
             bus.subscribe_raw(topic.pattern(RUN), lambda key, payload: None)
     load = os.getloadavg()[0]
     try:
-        running = {"router": router} | dict(zip(process_names(placement, robots), procs,
-                                                    strict=True))
+        running = {"router": router} | procs
         marks = await follow(bus, sim_seconds, running)
         result: dict[str, Any] = {"rate": marks.rate(), "phases_ms": marks.phases_ms()}
         result["load"] = round((load + os.getloadavg()[0]) / 2, 2)
@@ -224,9 +222,9 @@ async def measure_processes(scenario: Path, sim_seconds: float, placement: str,
             result["trace_ms"] = await trace(bus, robots, trace_ticks, running)
     finally:
         bus.close()
-        for p in [*procs, router]:
+        for p in [*procs.values(), router]:
             p.terminate()
-        for p in [*procs, router]:
+        for p in [*procs.values(), router]:
             p.wait(10)
     return result
 

@@ -14,7 +14,6 @@ from benchmarks.world import (
     PLACEMENTS,
     AgentDied,
     agent_args,
-    process_names,
     start_agents,
     wait_while_alive,
 )
@@ -48,19 +47,11 @@ def test_nothing_dead_and_nothing_done_is_a_timeout_that_says_what_was_awaited()
         asyncio.run(wait_while_alive(asyncio.Event(), {}, 0.01, "ticks"))
 
 
-def test_every_process_of_a_placement_has_a_name() -> None:
-    """One name per process start_agents starts, in its order (it is zipped strictly)."""
+def test_every_process_of_a_placement_is_named_by_what_it_runs() -> None:
     robots = ["robot-1", "robot-2"]
     members = agent_args(Path("s.toml"), "tcp/127.0.0.1:1", robots)
-    started: list[list[str]] = []
-    with mock.patch("benchmarks.world.spawn", side_effect=lambda args: started.append(args)):
-        for placement in PLACEMENTS:
-            started.clear()
-            start_agents(placement, members)
-            names = process_names(placement, robots)
-            assert len(names) == len(started)
-            if placement == "process":
-                assert names == ["world", "robot-1", "robot-2"]
-                assert [a[a.index("--id") + 1] for a in started] == names
-            else:
-                assert "container" in names[-1]
+    with mock.patch("benchmarks.world.spawn", side_effect=lambda args: args):
+        named = {placement: list(start_agents(placement, members)) for placement in PLACEMENTS}
+    assert named == {"process": ["world", "robot-1", "robot-2"],
+                     "shared": ["world", "container of robot-1..robot-2"],
+                     "one": ["container of world..robot-2"]}
