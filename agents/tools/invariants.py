@@ -119,10 +119,14 @@ class _PushWindow:
     duration: float
     first: float | None = None  #: the robot's first Push of it, once seen
 
-    def holds(self, t: float) -> bool:
-        """Whether a Push at sim time ``t`` belongs to this round (learning when it began)."""
+    def note(self, t: float) -> None:
+        """A Push of this robot at sim time ``t``: the first one soon enough after the Begin is
+        when it began pushing."""
         if self.first is None and self.start - PUSH_SLACK_S <= t <= self.start + BEGIN_LATE_S:
             self.first = t
+
+    def holds(self, t: float) -> bool:
+        """Whether a Push at sim time ``t`` belongs to this round."""
         began = self.start if self.first is None else max(self.start, self.first)
         return self.start - PUSH_SLACK_S <= t <= began + self.duration + PUSH_SLACK_S
 
@@ -165,8 +169,10 @@ class PushInRound(Checker):
         if part > 0 and t < self.part_start[part] + 10.0:
             return  # its round may have begun while no recorder was listening
         self.pushes += 1
-        # Every window is asked (no short cut), so each learns its first Push.
-        if not any([w.holds(t) for w in self.windows.get(msg.robot, ())]):
+        windows = self.windows.get(msg.robot, [])
+        for w in windows:
+            w.note(t)
+        if not any(w.holds(t) for w in windows):
             self._first = f"{msg.robot} pushed at {t:.1f} s (sim) outside any round it was in"
 
     def verdict(self) -> str | None:
