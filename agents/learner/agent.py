@@ -37,7 +37,6 @@ import math
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import replace
-from functools import partial
 from pathlib import Path
 from typing import Literal
 
@@ -358,16 +357,19 @@ class LearnerAgent(Agent):
     def _save(self, then: Callable[[], None] | None = None) -> None:
         """Save the knowledge base as it is now (the write happens on the saver's thread);
         ``then`` runs on this loop once it is on disk."""
-        loop = asyncio.get_running_loop()
+        text = knowledge.to_text(self.kb)
+        if then is None:
+            self._saver.save(text, self.kb_path)
+            return
+        loop, call = asyncio.get_running_loop(), then
 
-        def back_on_the_loop(call: Callable[[], None]) -> None:
+        def back_on_the_loop() -> None:
             if not loop.is_closed():
                 # The loop may close in between: then nobody waits any more.
                 with contextlib.suppress(RuntimeError):
                     loop.call_soon_threadsafe(call)
 
-        self._saver.save(knowledge.to_text(self.kb), self.kb_path,
-                         None if then is None else partial(back_on_the_loop, then))
+        self._saver.save(text, self.kb_path, back_on_the_loop)
 
     def _experience(self, exp: m.Experience, pending: Pending) -> RoundReport:
         s = self.scenario
