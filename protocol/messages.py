@@ -305,6 +305,9 @@ class StrategyRequest(Message):
     #: that failed (Blocked, assemble timeout) sends none, so the learner must not wait for
     #: round - 1's; ``None`` (a leader that does not say) makes it wait for round - 1's.
     last_experience: Count | None = None
+    #: Contact points (β) that a robot could not get to since the box last moved (its
+    #: Blocked, or not Ready by the assemble timeout): the learner leaves them out this time.
+    unreached: list[Annotated[float, Field(ge=0.0, lt=1.0)]] = Field(default_factory=list)
 
 
 class Advice(Message):

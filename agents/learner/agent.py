@@ -92,7 +92,7 @@ def task_state(req: m.StrategyRequest, scenario: Scenario) -> TaskState:
         robot_radius=s.robots.radius, max_force=s.robots.max_force,
         arena=(s.world.size[0], s.world.size[1]), goal_theta=req.goal.theta,
         obstacles=tuple(Rect(o.x, o.y, o.width / 2, o.height / 2) for o in req.obstacles),
-        term=req.term, round=req.round, stagnant=req.stagnant,
+        term=req.term, round=req.round, stagnant=req.stagnant, unreached=tuple(req.unreached),
     )
 
 

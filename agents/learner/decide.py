@@ -13,6 +13,8 @@ re-exports their public names, so callers import from one place.
 (that proposal always; both are still computed and logged). ``TaskState.stagnant`` > 0 (the box
 has barely moved) asks for something else: the GA runs unseeded by the last good strategy and
 without the current contacts on a fresh random stream, and the RL takes its next-best action.
+``TaskState.unreached`` (contacts robots could not get to since the box last moved) are left out of
+both proposals' usable contacts (:func:`agents.learner.reach.leave_out`).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from agents.learner.knowledge import KnowledgeBase
 from agents.learner.learning import learn, learn_failure, learn_rejection, stood
 from agents.learner.params import LearnerParams
 from agents.learner.proposals import catalogued, ga_proposal, rl_proposal, seeds, situate
-from agents.learner.reach import usable_codes
+from agents.learner.reach import leave_out, usable_codes
 from agents.learner.task import (
     STRATEGIES,
     Decision,
@@ -68,6 +70,7 @@ def decide(state: TaskState, kb: KnowledgeBase, params: LearnerParams, seed: int
     usable = usable_codes(state.box, state.box_size, state.robot_radius, state.arena,
                           state.obstacles, params.reach.stand_margin + kb.wall_margin,
                           params.reach.approach, ga.CODES)
+    usable = leave_out(usable, state.unreached, params.reach.unreached_width, len(state.robots))
     rl_prop = rl_proposal(state, kb, params, target, s, usable, rng_pick)
     ga_prop = ga_proposal(state, kb, params, target, alpha, usable,
                           seeds(state, kb, params, alpha, s, rl_prop.action), rng_ga)

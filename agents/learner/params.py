@@ -202,10 +202,14 @@ class ReachParams:
     rejection_step: float = 1.0
     #: ... up to this much in total.
     max_extra_margin: float = 10.0
+    #: β codes either side of a contact a robot could not get to that are left out with it
+    #: (one code is 1/32 of the perimeter: the way round is shut for its neighbours too).
+    unreached_width: int = 1
 
     def __post_init__(self) -> None:
         _check(min(self.stand_margin, self.approach, self.rejection_step,
                    self.max_extra_margin) >= 0.0, "reach lengths must be >= 0")
+        _check(self.unreached_width >= 0, "unreached_width must be >= 0")
 
 
 @dataclass(frozen=True)

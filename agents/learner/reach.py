@@ -9,6 +9,12 @@ thing before it proposes: for the box's pose, each of the GA's 32 β codes is us
   and obstacle, and
 * the point ``approach`` further out along the face's normal (where it comes in from) does too.
 
+A contact a robot already failed to get to since the box last moved (``StrategyRequest.unreached``:
+it was Blocked, or not Ready by the assemble timeout) is left out with its neighbours
+(:func:`leave_out`): a free standing point says nothing of the way to it, and in the logs of the
+obstacle scenario the GA and the Q-learner kept sending a robot back to the wall side of a box
+whose way round was shut, one 30 s timeout after another.
+
 ``margin`` is ``ReachParams.stand_margin`` plus what the knowledge base learned from the leader's
 rejections (:func:`agents.learner.decide.learn_rejection`): every rejection of a contact this mask
 let through widens it a step, up to a cap, so the learner follows the leader's judgement rather
@@ -26,7 +32,7 @@ from numpy.typing import NDArray
 from world.geometry import box_to_world, perimeter_point, robot_positions
 from world.paths import Rect
 
-__all__ = ["usable_codes"]
+__all__ = ["leave_out", "usable_codes"]
 
 BoolArray = NDArray[np.bool_]
 
@@ -40,6 +46,18 @@ def usable_codes(box: tuple[float, float, float], size: tuple[float, float], rad
     out = stand + approach * box_to_world(box, normals, points=False)
     keep = radius + margin
     return np.asarray(_free(stand, arena, obstacles, keep) & _free(out, arena, obstacles, keep))
+
+
+def leave_out(usable: BoolArray, unreached: Sequence[float], width: int, needed: int) -> BoolArray:
+    """``usable`` without the codes within ``width`` of an ``unreached`` β — unless fewer than
+    ``needed`` (one per robot) would be left: then a contact that failed once beats none."""
+    if not unreached:
+        return usable
+    codes = len(usable)
+    near = np.rint(np.asarray(unreached, dtype=np.float64) * codes).astype(np.int64)
+    out = usable.copy()
+    out[(near[:, None] + np.arange(-width, width + 1)).ravel() % codes] = False
+    return out if int(out.sum()) >= needed else usable
 
 
 @functools.lru_cache(maxsize=16)

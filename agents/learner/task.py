@@ -44,11 +44,13 @@ class TaskState:
     round: int = 0
     push_duration: float = DEFAULT_PUSH_DURATION
     stagnant: int = 0  #: rounds the box has barely moved (StrategyRequest.stagnant)
+    #: contacts (β) robots could not get to since the box last moved (StrategyRequest.unreached)
+    unreached: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         nums = (*self.box, *self.box_size, *self.goal, self.robot_radius, self.max_force,
-                *self.arena, self.push_duration, *(() if self.goal_theta is None
-                                                   else (self.goal_theta,)))
+                *self.arena, self.push_duration, *self.unreached,
+                *(() if self.goal_theta is None else (self.goal_theta,)))
         require(all(math.isfinite(v) for v in nums), "every number must be finite")
         require(len(self.robots) >= 2, "at least two robots")
         require(len(set(self.robots)) == len(self.robots), "robot ids must be unique")
@@ -70,6 +72,7 @@ class TaskState:
         for key in ("box_size", "goal", "arena"):
             d[key] = tuple(float(v) for v in d[key])
         d["robots"] = tuple(str(r) for r in d["robots"])
+        d["unreached"] = tuple(float(b) for b in d.get("unreached", ()))
         d["obstacles"] = tuple(Rect(**{k: float(v) for k, v in o.items()})
                                for o in d.get("obstacles", ()))
         return cls(**d)

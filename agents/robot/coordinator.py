@@ -6,7 +6,10 @@ silent or gone, the leader's fallback) → ``Command`` → ``Ready`` from every 
 only once the Ready of every robot assigned in *this* round's Command has arrived. A ``Blocked``,
 a lost team-mate or the assemble timeout re-plans under a new round number; after
 ``fallback_after_failures`` failed rounds in a row (or with a team of one, which the learner does
-not plan for) the leader plans itself, avoiding the contact points that were blocked.
+not plan for) the leader plans itself, avoiding the contact points that were blocked. Until
+the box moves on, every request also lists those contacts (``StrategyRequest.unreached``:
+a Blocked robot's, and those of the robots not Ready at the timeout), so that the learner's
+next strategy does not send a robot back to where it could not get to.
 With ``use_learner = 0`` (``boxpush run --strategy plan``: no learner process at all) every round
 is the leader's own plan. Stagnation (the box barely moved over the last few pushes) is passed on as
 ``StrategyRequest.stagnant``; an unchanged answer is then perturbed here, and a stagnation
@@ -205,7 +208,7 @@ class Coordinator:
         if self.phase != LeadPhase.ASSEMBLE or cmd is None or (msg.term, msg.round) != (
                 self.term, self.round):
             return
-        self._blocked_betas += [a.beta for a in cmd.assignments if a.robot == msg.robot]
+        self._unreached([a.beta for a in cmd.assignments if a.robot == msg.robot])
         self._replan(failed=True)
 
     def on_tick(self) -> None:
@@ -214,6 +217,10 @@ class Coordinator:
         if self.phase == LeadPhase.PUSH and now >= self._round.push_end:
             self.phase, self._since = LeadPhase.SETTLE, self._round.push_end + b.settle_time
         elif self.phase == LeadPhase.ASSEMBLE and now - self._round.started > b.assemble_timeout:
+            # The robots still walking did not get there: their contacts count as a Blocked's.
+            cmd = self._round.command
+            self._unreached([] if cmd is None else [
+                a.beta for a in cmd.assignments if a.robot not in self._round.ready])
             self._replan(failed=True)
 
     def replan(self) -> None:
@@ -259,7 +266,8 @@ class Coordinator:
         self._send(StrategyRequest(term=self.term, round=r.number, leader=self.me,
                                    robots=self._team(), box=obs.box, goal=r.goal,
                                    obstacles=list(obs.obstacles), stagnant=self.stagnant,
-                                   last_experience=self._experienced))
+                                   last_experience=self._experienced,
+                                   unreached=list(self._blocked_betas)))
 
     def _ask_again(self) -> None:
         attempts = 1 if self._unresponsive else self._p.behaviour.advice_attempts
@@ -272,9 +280,12 @@ class Coordinator:
     def _fallback(self) -> list[Assignment]:
         obs = self._latest
         assert obs is not None
-        return plans.fallback(obs.box, self._round.goal, self._team(), obs.robots,
-                                 obs.obstacles, self._p.robot, self._p.behaviour,
-                                 self._blocked_betas)
+        def plan(avoid: Sequence[float]) -> list[Assignment]:
+            return plans.fallback(obs.box, self._round.goal, self._team(), obs.robots,
+                                  obs.obstacles, self._p.robot, self._p.behaviour, avoid)
+
+        # Every useful contact failed once: trying one again beats standing still for good.
+        return plan(self._blocked_betas) or plan(())
 
     def _command(self, assignments: Sequence[Assignment], source: Source) -> None:
         if not assignments:  # nobody can stand anywhere useful: try again on the next estimate
@@ -324,9 +335,15 @@ class Coordinator:
         self._settled.append((obs.box.x, obs.box.y))
         if r.duration > 0.0:
             self._speed = math.hypot(obs.box.x - r.before.x, obs.box.y - r.before.y) / r.duration
-        self._failures, self._blocked_betas, self._last = 0, [], cmd
+        self._failures, self._last = 0, cmd
+        if math.dist((obs.box.x, obs.box.y), (r.before.x, r.before.y)) >= b.stagnation_distance:
+            self._blocked_betas = []  # the box moved: the ways to its faces may be open again
         self.phase = LeadPhase.OBSERVE
         self._start(obs)
+
+    def _unreached(self, betas: Sequence[float]) -> None:
+        """Remember contacts a robot could not get to (once each: the box may stay put a while)."""
+        self._blocked_betas += [b for b in betas if b not in self._blocked_betas]
 
     def _replan(self, *, failed: bool) -> None:
         self._failures += int(failed)

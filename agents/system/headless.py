@@ -16,6 +16,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
+import numpy as np
+
 from agents.learner.decide import (
     Decision,
     RoundReport,
@@ -74,25 +76,46 @@ def run_headless(resolved: ResolvedScenario, kb: KnowledgeBase, params: LearnerP
     team = _Team(World(resolved), p, Mover(p.robot, p.behaviour), _obstacles(resolved),
                  resolved.robot_ids)
     out, settled = HeadlessResult(), list[tuple[float, float]]()
+    # The coordinator's memory of this stretch of failed rounds: how many, and the contacts
+    # robots could not get to (it plans itself after a few, and tells the learner which).
+    failures, unreached = 0, list[float]()
+    last: list[m.Assignment] = []  # the last round's pushes (a stuck box gets them perturbed)
+    rng = np.random.default_rng([seed, 1])
     while team.world.sim_time < s.time_limit:
         snap = team.world.snapshot()
         if snap.complete:
             out.success, out.time_to_goal = True, snap.sim_time
             break
         out.rounds += 1
-        state = _state(team, out.rounds, _stagnant(settled, p.behaviour))
-        d = decide(state, kb, params, seed, mode)
-        pushes, source = _assignments(team, d)
-        if source == "leader" and pushes:
-            kb = learn_rejection(kb, params)
+        stagnant = _stagnant(settled, p.behaviour)
+        if failures >= p.behaviour.fallback_after_failures or (
+                stagnant >= p.behaviour.stagnant_takeover):
+            pushes, source, d = _own_plan(team, unreached), "leader", None
+        else:
+            state = _state(team, out.rounds, stagnant, unreached)
+            d = decide(state, kb, params, seed, mode)
+            pushes, source = _assignments(team, d, unreached)
+            if source == "leader" and pushes:
+                kb = learn_rejection(kb, params)
+        if stagnant and last and pushes and plans.same_strategy(pushes, last):
+            # As the coordinator does: the box is stuck and the plan did not change.
+            pushes, source = plans.match(plans.perturb(pushes, rng, p.robot, p.behaviour),
+                                         _positions(team), _box(team), p.robot), "leader"
         out.choices[source] = out.choices.get(source, 0) + 1
         before = _box(team)
-        if not pushes:
+        if not pushes:  # nobody can stand anywhere useful: the leader waits a tick, retries
+            failures += 1
+            team.world.step({})
             continue
-        if not _assemble(team, pushes):
-            if source != "leader":  # as the learner agent does on the leader's next request
+        missed = _assemble(team, pushes)
+        if missed:
+            failures += 1
+            unreached += [b for b in missed if b not in unreached]
+            if d is not None and source != "leader":  # as the learner agent does on the
+                # leader's next request
                 kb = learn_failure(kb, d.choice, d.arbitration.estimate, params)
             continue
+        failures, last = 0, list(pushes)
         duration = strategy.step_duration(before, _goal(team), p.behaviour)
         _push(team, pushes, duration)
         # Where the robots now stand, as the learner agent takes it from every Experience (the
@@ -100,9 +123,11 @@ def run_headless(resolved: ResolvedScenario, kb: KnowledgeBase, params: LearnerP
         kb = stood(kb, [a.beta for a in pushes])
         after = _box(team)
         settled.append((after.x, after.y))
+        if math.dist((after.x, after.y), (before.x, before.y)) >= p.behaviour.stagnation_distance:
+            unreached = []
         r = strategy.reward(before, after, _goal(team), p.behaviour.orientation_weight)
         out.rewards.append(r)
-        if source != "leader":
+        if d is not None and source != "leader":
             kb = learn(kb, _experience(team, state, d, before, after, pushes, duration, params),
                        params)
     out.sim_time = team.world.sim_time
@@ -134,14 +159,14 @@ def _positions(team: _Team) -> dict[str, tuple[float, float]]:
     return {r.id: (r.x, r.y) for r in team.world.snapshot().robots}
 
 
-def _state(team: _Team, round_: int, stagnant: int) -> TaskState:
+def _state(team: _Team, round_: int, stagnant: int, unreached: Sequence[float]) -> TaskState:
     s, b, g = team.world.resolved.scenario, _box(team), _goal(team)
     return TaskState(
         box=(b.x, b.y, b.theta), box_size=(s.box.size[0], s.box.size[1]), goal=(g.x, g.y),
         robots=team.ids, robot_radius=s.robots.radius, max_force=s.robots.max_force,
         arena=(s.world.size[0], s.world.size[1]), goal_theta=g.theta,
         obstacles=tuple(Rect(o.x, o.y, o.width / 2, o.height / 2) for o in team.obstacles),
-        term=1, round=round_, stagnant=stagnant)
+        term=1, round=round_, stagnant=stagnant, unreached=tuple(unreached))
 
 
 def _stagnant(settled: Sequence[tuple[float, float]], b: BehaviourParams) -> int:
@@ -153,7 +178,8 @@ def _stagnant(settled: Sequence[tuple[float, float]], b: BehaviourParams) -> int
     return count
 
 
-def _assignments(team: _Team, d: Decision) -> tuple[list[m.Assignment], str]:
+def _assignments(team: _Team, d: Decision, unreached: Sequence[float]
+                 ) -> tuple[list[m.Assignment], str]:
     """The leader's handling of an Advice: its own plan if a contact is unreachable."""
     box, p = _box(team), team.params
     advised = plans.spaced([m.Assignment(robot=a.robot, theta=a.theta,
@@ -161,13 +187,20 @@ def _assignments(team: _Team, d: Decision) -> tuple[list[m.Assignment], str]:
                             for a in d.assignments], box, p.robot)
     if all(plans.reachable(a.beta, box, team.obstacles, p.robot, p.behaviour) for a in advised):
         return plans.match(advised, _positions(team), box, p.robot), d.choice
-    own = plans.fallback(box, _goal(team), list(team.ids), _positions(team), team.obstacles,
-                         p.robot, p.behaviour)
-    return plans.match(own, _positions(team), box, p.robot), "leader"
+    return _own_plan(team, unreached), "leader"
 
 
-def _assemble(team: _Team, pushes: Sequence[m.Assignment]) -> bool:
-    """Drive every robot to its standing point (the Mover's routes); False on the timeout."""
+def _own_plan(team: _Team, avoid: Sequence[float]) -> list[m.Assignment]:
+    """The leader's fallback, away from the contacts robots could not get to."""
+    box, p = _box(team), team.params
+    own = [plans.fallback(box, _goal(team), list(team.ids), _positions(team), team.obstacles,
+                          p.robot, p.behaviour, leave) for leave in (avoid, ())]
+    return plans.match(own[0] or own[1], _positions(team), box, p.robot)
+
+
+def _assemble(team: _Team, pushes: Sequence[m.Assignment]) -> list[float]:
+    """Drive every robot to its standing point (the Mover's routes). Returns the contacts of
+    the robots still short of theirs at the timeout (none: every robot got there)."""
     p, world = team.params, team.world
     deadline = world.sim_time + p.behaviour.assemble_timeout
     before = _positions(team)
@@ -189,10 +222,12 @@ def _assemble(team: _Team, pushes: Sequence[m.Assignment]) -> bool:
             vx, vy = team.mover.to_target(scene, target)
             drives[a.robot] = DriveCommand(vx, vy)
         if ready == len(pushes):
-            return True
+            return []
         world.step(drives)
         before = where
-    return False
+    box, where = _box(team), _positions(team)
+    return [a.beta for a in pushes if math.dist(where[a.robot], stand_target(
+        box, a.beta, p.robot.box_size, p.robot.radius).point) > p.behaviour.ready_tolerance]
 
 
 def _push(team: _Team, pushes: Sequence[m.Assignment], duration: float) -> None:

@@ -184,3 +184,35 @@ def test_every_catalogue_formation_is_named_by_its_action_in_any_robot_order(
         assert g == ga.genes_of(t, cat.theta[a], cat.beta[a])
         assert catalogued(s, PARAMS, [g[i] for i in rng.permutation(len(g))]) == a
     assert catalogued(s, PARAMS, [0] * len(robots)) is None  # a formation of its own
+
+
+def _codes(assignments: tuple[RobotPush, ...] | list[RobotPush]) -> set[int]:
+    return {round(a.beta * 32) % 32 for a in assignments}
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_contacts_a_robot_could_not_get_to_are_left_out_of_both_proposals(seed: int) -> None:
+    # Issue 13, obstacles seed 18: after a timeout at a contact on the wall side of the box,
+    # both sources proposed it (or its neighbour) again, three timeouts in a row.
+    kb = KnowledgeBase.fresh(PARAMS)
+    first = decide(state(), kb, PARAMS, seed)
+    failed = [a.beta for a in first.ga.assignments[:1] + first.rl.assignments[:1]]
+    again = decide(state(unreached=tuple(failed)), kb, PARAMS, seed)
+    near = {(round(b * 32) + k) % 32 for b in failed for k in (-1, 0, 1)}
+    assert not _codes(again.ga.assignments) & near
+    assert not _codes(again.rl.assignments) & near
+    assert again.usable < first.usable
+
+
+def test_when_every_usable_contact_failed_the_learner_still_proposes_one() -> None:
+    everything = tuple(k / 32 for k in range(32))
+    d = decide(state(unreached=everything), KnowledgeBase.fresh(PARAMS), PARAMS, 1)
+    assert d.usable == decide(state(), KnowledgeBase.fresh(PARAMS), PARAMS, 1).usable
+    assert len(d.assignments) == len(ROBOTS)
+
+
+def test_unreached_contacts_round_trip_and_must_be_finite() -> None:
+    s = state(unreached=(0.25, 0.5))
+    assert TaskState.from_dict(json.loads(json.dumps(s.to_dict()))) == s
+    with pytest.raises(ValueError, match="finite"):
+        state(unreached=(math.nan,))

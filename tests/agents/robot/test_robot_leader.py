@@ -86,7 +86,7 @@ def test_the_leader_asks_for_a_strategy_after_a_fresh_world_state() -> None:
         request = await bench.got(m.StrategyRequest).next()
         assert (request.term, request.round, request.leader) == (1, 1, "robot-1")
         assert request.robots == TEAM and request.box == BOX and request.goal == GOAL
-        assert request.stagnant == 0
+        assert request.stagnant == 0 and request.unreached == []
         assert bench.agent.state == "lead:advice"
 
     run(body)
@@ -163,6 +163,61 @@ def test_each_request_names_the_last_round_whose_experience_was_sent() -> None:
         bench.world_state(BOX)
         third = await bench.got(m.StrategyRequest).next()
         assert (third.round, third.last_experience) == (3, 1)
+
+    run(body)
+
+
+def beta_of(cmd: m.Command, robot: str) -> float:
+    """The contact ``robot`` was sent to (the leader matches robots to contacts itself)."""
+    return next(a.beta for a in cmd.assignments if a.robot == robot)
+
+
+def test_a_blocked_contact_is_named_to_the_learner_until_the_box_moves() -> None:
+    # The learner used to hear nothing of it, and kept sending a robot back to the wall side
+    # of a box whose way round was shut (issue 13, obstacles seed 18).
+    async def body(bench: Bench) -> None:
+        await make_leader(bench)
+        cmd = await command(bench)
+        blocked = beta_of(cmd, "robot-2")
+        bench.send("robot-2", t.BLOCKED, m.Blocked(term=1, round=cmd.round, robot="robot-2"))
+        await until(lambda: bench.agent.state == "lead:observe")
+        await bench.sense(box=BOX)
+        bench.world_state(BOX)
+        request = await bench.got(m.StrategyRequest).next()
+        assert request.unreached == [blocked]
+        bench.send("learner", t.ADVICE, advice(request.term, request.round, PLAN, "ga"))
+        cmd = await bench.got(m.Command).next()
+        await all_ready(bench, cmd)
+        await push_and_settle(bench, BOX)  # pushed, but the box did not move: still shut
+        request = await bench.got(m.StrategyRequest).next()
+        assert request.unreached == [blocked]
+        bench.send("learner", t.ADVICE, advice(request.term, request.round, PLAN, "ga"))
+        cmd = await bench.got(m.Command).next()
+        await all_ready(bench, cmd)
+        await push_and_settle(bench, m.Pose(x=215.0, y=200.0))
+        request = await bench.got(m.StrategyRequest).next()
+        assert request.unreached == []
+
+    run(body)
+
+
+def test_the_contacts_of_robots_not_ready_at_the_assemble_timeout_are_named() -> None:
+    async def body(bench: Bench) -> None:
+        coordinator = await make_leader(bench)
+        cmd = await command(bench)
+        first = bench.sim_time
+        bench.send("robot-2", t.READY, m.Ready(term=cmd.term, round=cmd.round, robot="robot-2"))
+        x, y = bench.stand(beta_of(cmd, "robot-1"))
+        await bench.sense(x=x, y=y, box=BOX, touching_box=True)
+        await until(lambda: {"robot-1", "robot-2"} <= coordinator.ready)
+        timeout = bench.agent.params.behaviour.assemble_timeout
+        await bench.sense(at=first + timeout + 1.0, x=x, y=y, box=BOX, touching_box=True)
+        await until(lambda: bench.agent.state == "lead:observe")
+        await bench.sense(x=x, y=y, box=BOX)
+        bench.world_state(BOX)
+        request = await bench.got(m.StrategyRequest).next()
+        assert request.round == cmd.round + 1
+        assert request.unreached == [beta_of(cmd, "robot-3")]
 
     run(body)
 
@@ -342,6 +397,21 @@ def test_advice_with_a_contact_nobody_can_reach_gets_the_leaders_plan() -> None:
         cmd = await command(bench, wall_push, box=low)
         assert cmd.source == "leader"
         assert all(not 0.6 < a.beta < 0.9 for a in cmd.assignments)
+
+    run(body)
+
+
+def test_the_leaders_plan_goes_back_to_a_failed_contact_rather_than_stand_still() -> None:
+    # With every contact that pushes toward the goal failed once, avoiding them all left the
+    # leader no plan at all, round after round, while the box (and so the list) stayed put.
+    async def body(bench: Bench) -> None:
+        coordinator = await make_leader(bench)
+        coordinator._blocked_betas = [k / 64 for k in range(64)]  # every candidate failed
+        bench.kill("learner")
+        await until(lambda: bench.agent.leadership.team.gone("learner"))
+        bench.world_state(BOX)
+        cmd = await bench.got(m.Command).next()
+        assert cmd.source == "leader" and len(cmd.assignments) == len(TEAM)
 
     run(body)
 

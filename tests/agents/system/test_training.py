@@ -5,11 +5,15 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from agents.learner import knowledge
+from agents.learner.decide import TaskState
 from agents.learner.knowledge import KnowledgeBase
 from agents.learner.params import LearnerParams
 from agents.system.headless import run_headless
 from agents.system.training import TrainPlan, train
+from protocol import messages as m
 from world.scenario import load_scenario, resolve
 from world.scenarios import find_scenario
 
@@ -39,3 +43,42 @@ def test_training_accumulates_across_episodes_and_sessions(tmp_path: Path) -> No
     assert {"rounds", "time_to_goal", "reward_per_round", "q_coverage"} <= set(curve["curve"][0])
     assert curve["holdout"]["trained"]["episodes"] == 1
     assert (tmp_path / "out" / "curve.png").stat().st_size > 0
+
+
+def test_headless_rounds_fail_as_the_leaders_do(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Two failed assemblies: the second request names the contact nobody got to, the third
+    round is the leader's own plan away from both, and a push that moves the box forgets them."""
+    from agents.system import headless
+
+    real_assemble, real_decide = headless._assemble, headless.decide  # type: ignore[attr-defined]
+    missed: list[float] = []
+    requests: list[tuple[float, ...]] = []
+    sources: list[str] = []
+
+    def assemble(team: object, pushes: list[m.Assignment]) -> list[float]:
+        if len(missed) < 2:  # the first two rounds: one robot never gets there
+            missed.append(pushes[0].beta)
+            return [pushes[0].beta]
+        sources.append("pushed")
+        return list(real_assemble(team, pushes))  # type: ignore[arg-type]
+
+    def decide(state: TaskState, *args: object) -> object:
+        requests.append(state.unreached)
+        return real_decide(state, *args)  # type: ignore[arg-type]
+
+    def own_plan(team: object, avoid: list[float]) -> list[m.Assignment]:
+        sources.append(f"leader avoiding {sorted(avoid)}")
+        return real_own_plan(team, avoid)  # type: ignore[arg-type]
+
+    real_own_plan = headless._own_plan
+    monkeypatch.setattr(headless, "_assemble", assemble)
+    monkeypatch.setattr(headless, "decide", decide)
+    monkeypatch.setattr(headless, "_own_plan", own_plan)
+    params = LearnerParams()
+    result, _ = run_headless(resolve(PAPER.model_copy(update={"seed": 3})),
+                             KnowledgeBase.fresh(params), params, "hybrid", 3)
+    assert result.success
+    assert requests[:2] == [(), (missed[0],)]
+    assert sources[0] == f"leader avoiding {sorted(missed)}"  # after fallback_after_failures
+    assert sources[1] == "pushed"
+    assert requests[2] == ()  # that push moved the box: the ways to its faces may be open
