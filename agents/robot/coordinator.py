@@ -7,9 +7,9 @@ only once the Ready of every robot assigned in *this* round's Command has arrive
 a lost team-mate or the assemble timeout re-plans under a new round number; after
 ``fallback_after_failures`` failed rounds in a row (or with a team of one, which the learner does
 not plan for) the leader plans itself, avoiding the contact points that were blocked. Until
-the box moves on, every request also lists those contacts (``StrategyRequest.unreached``:
-a Blocked robot's, and those of the robots not Ready at the timeout), so that the learner's
-next strategy does not send a robot back to where it could not get to.
+the box moves on, every request also lists the contacts robots kept failing to get to
+(``StrategyRequest.unreached``: missed twice, by Blocked robots or at the assemble timeout), so
+that the learner's next strategy does not send a robot back there.
 With ``use_learner = 0`` (``boxpush run --strategy plan``: no learner process at all) every round
 is the leader's own plan. Stagnation (the box barely moved over the last few pushes) is passed on as
 ``StrategyRequest.stagnant``; an unchanged answer is then perturbed here, and a stagnation
@@ -115,7 +115,10 @@ class Coordinator:
         self._since = self._now()  # a round starts on an estimate made after this sim time
         self._latest: WorldView | None = None
         self._failures = 0
+        # Contacts robots could not get to since the box last moved, each with how often a
+        # robot failed there or next to it (a timeout counts as ``unreached_after`` at once).
         self._blocked_betas: list[float] = []
+        self._misses: list[int] = []
         self._settled: list[Point] = []
         self._last: Command | None = None
         self._unresponsive = False
@@ -208,7 +211,7 @@ class Coordinator:
         if self.phase != LeadPhase.ASSEMBLE or cmd is None or (msg.term, msg.round) != (
                 self.term, self.round):
             return
-        self._unreached([a.beta for a in cmd.assignments if a.robot == msg.robot])
+        self._unreached([a.beta for a in cmd.assignments if a.robot == msg.robot], 1)
         self._replan(failed=True)
 
     def on_tick(self) -> None:
@@ -220,7 +223,8 @@ class Coordinator:
             # The robots still walking did not get there: their contacts count as a Blocked's.
             cmd = self._round.command
             self._unreached([] if cmd is None else [
-                a.beta for a in cmd.assignments if a.robot not in self._round.ready])
+                a.beta for a in cmd.assignments if a.robot not in self._round.ready],
+                b.unreached_after)
             self._replan(failed=True)
 
     def replan(self) -> None:
@@ -267,7 +271,7 @@ class Coordinator:
                                    robots=self._team(), box=obs.box, goal=r.goal,
                                    obstacles=list(obs.obstacles), stagnant=self.stagnant,
                                    last_experience=self._experienced,
-                                   unreached=list(self._blocked_betas)))
+                                   unreached=self._told_unreached()))
 
     def _ask_again(self) -> None:
         attempts = 1 if self._unresponsive else self._p.behaviour.advice_attempts
@@ -337,13 +341,30 @@ class Coordinator:
             self._speed = math.hypot(obs.box.x - r.before.x, obs.box.y - r.before.y) / r.duration
         self._failures, self._last = 0, cmd
         if math.dist((obs.box.x, obs.box.y), (r.before.x, r.before.y)) >= b.stagnation_distance:
-            self._blocked_betas = []  # the box moved: the ways to its faces may be open again
+            # The box moved: the ways to its faces may be open again.
+            self._blocked_betas, self._misses = [], []
         self.phase = LeadPhase.OBSERVE
         self._start(obs)
 
-    def _unreached(self, betas: Sequence[float]) -> None:
-        """Remember contacts a robot could not get to (once each: the box may stay put a while)."""
-        self._blocked_betas += [b for b in betas if b not in self._blocked_betas]
+    def _unreached(self, betas: Sequence[float], weight: int) -> None:
+        """Remember contacts a robot could not get to (once each: the box may stay put a while),
+        and count the miss against every remembered contact near it."""
+        near = self._p.behaviour.unreached_near
+        for beta in betas:
+            if beta not in self._blocked_betas:
+                self._blocked_betas.append(beta)
+                self._misses.append(0)
+            for i, other in enumerate(self._blocked_betas):
+                if abs(math.remainder(beta - other, 1.0)) <= near:
+                    self._misses[i] += weight
+
+    def _told_unreached(self) -> list[float]:
+        """The contacts the learner is told to leave out: those missed ``unreached_after`` times.
+        One Blocked alone is not enough: it fires after a few seconds without progress, often
+        behind a team-mate still on its way, and the same contact asked again is then mostly
+        reached (issue 13's obstacle logs: leaving out every Blocked contact lost rounds)."""
+        after = self._p.behaviour.unreached_after
+        return [b for b, n in zip(self._blocked_betas, self._misses, strict=True) if n >= after]
 
     def _replan(self, *, failed: bool) -> None:
         self._failures += int(failed)

@@ -154,6 +154,10 @@ class BehaviourParams:
     use_learner: int = 1
     #: Failed rounds (Blocked, timeout) in a row after which the leader's fallback plans.
     fallback_after_failures: int = 2
+    #: Misses at a contact (or within ``unreached_near`` of it: a fraction of the perimeter)
+    #: before the learner is told to leave it out; the assemble timeout counts as this many.
+    unreached_after: int = 2
+    unreached_near: float = 0.05
     #: The fallback aims its pushes this far inside the friction cone (box may turn a little).
     cone_margin: float = math.radians(10.0)
     #: A stagnation perturbation moves each contact by up to this fraction of the perimeter.

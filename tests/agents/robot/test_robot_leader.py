@@ -172,21 +172,27 @@ def beta_of(cmd: m.Command, robot: str) -> float:
     return next(a.beta for a in cmd.assignments if a.robot == robot)
 
 
-def test_a_blocked_contact_is_named_to_the_learner_until_the_box_moves() -> None:
+def test_a_contact_blocked_twice_is_named_to_the_learner_until_the_box_moves() -> None:
     # The learner used to hear nothing of it, and kept sending a robot back to the wall side
-    # of a box whose way round was shut (issue 13, obstacles seed 18).
+    # of a box whose way round was shut (issue 13, obstacles seed 18). One Blocked is not
+    # enough: the same contact asked again is mostly reached.
     async def body(bench: Bench) -> None:
         await make_leader(bench)
         cmd = await command(bench)
         blocked = beta_of(cmd, "robot-2")
-        bench.send("robot-2", t.BLOCKED, m.Blocked(term=1, round=cmd.round, robot="robot-2"))
-        await until(lambda: bench.agent.state == "lead:observe")
-        await bench.sense(box=BOX)
-        bench.world_state(BOX)
-        request = await bench.got(m.StrategyRequest).next()
-        assert request.unreached == [blocked]
-        bench.send("learner", t.ADVICE, advice(request.term, request.round, PLAN, "ga"))
-        cmd = await bench.got(m.Command).next()
+        for times in (1, 2):
+            who = next(a.robot for a in cmd.assignments if a.beta == blocked)
+            bench.send(who, t.BLOCKED, m.Blocked(term=1, round=cmd.round, robot=who))
+            await until(lambda: bench.agent.state == "lead:observe")
+            await bench.sense(box=BOX)
+            bench.world_state(BOX)
+            if times == 1:
+                request = await bench.got(m.StrategyRequest).next()
+                assert request.unreached == []
+                bench.send("learner", t.ADVICE, advice(request.term, request.round, PLAN, "ga"))
+            cmd = await bench.got(m.Command).next()
+        # Two failures in a row: the leader's own round, away from the contact.
+        assert cmd.source == "leader" and blocked not in [a.beta for a in cmd.assignments]
         await all_ready(bench, cmd)
         await push_and_settle(bench, BOX)  # pushed, but the box did not move: still shut
         request = await bench.got(m.StrategyRequest).next()
