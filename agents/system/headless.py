@@ -8,6 +8,12 @@ leaves out, and why that is fair for *training*: the wander and the election (th
 from the first tick: finding it is not what the learner learns), the camera and the vision's
 estimation (ground truth instead), and wall-clock failure detection. So it is faster, not the
 real system: ``boxpush eval`` measures the real processes (README says which is which).
+
+Failed rounds follow the leader's rules (agents/robot/coordinator.py): after
+``fallback_after_failures`` of them in a row, or a lasting stagnation, the round is the leader's
+own plan; a repeated plan on a stuck box is perturbed. There is no ``Blocked`` here, so a robot
+that cannot get to its contact waits out the assemble timeout, which the leader counts as enough
+misses to name the contact to the learner at once (``StrategyRequest.unreached``).
 """
 
 from __future__ import annotations
@@ -111,9 +117,8 @@ def run_headless(resolved: ResolvedScenario, kb: KnowledgeBase, params: LearnerP
         if missed:
             failures += 1
             unreached += [b for b in missed if b not in unreached]
-            if d is not None and source != "leader":  # as the learner agent does on the
-                # leader's next request
-                kb = learn_failure(kb, d.choice, d.arbitration.estimate, params)
+            if d is not None and source != "leader":  # as the learner agent does when
+                kb = learn_failure(kb, d.choice, d.arbitration.estimate, params)  # asked again
             continue
         failures, last = 0, list(pushes)
         duration = strategy.step_duration(before, _goal(team), p.behaviour)
@@ -193,9 +198,13 @@ def _assignments(team: _Team, d: Decision, unreached: Sequence[float]
 def _own_plan(team: _Team, avoid: Sequence[float]) -> list[m.Assignment]:
     """The leader's fallback, away from the contacts robots could not get to."""
     box, p = _box(team), team.params
-    own = [plans.fallback(box, _goal(team), list(team.ids), _positions(team), team.obstacles,
-                          p.robot, p.behaviour, leave) for leave in (avoid, ())]
-    return plans.match(own[0] or own[1], _positions(team), box, p.robot)
+
+    def plan(leave: Sequence[float]) -> list[m.Assignment]:
+        return plans.fallback(box, _goal(team), list(team.ids), _positions(team), team.obstacles,
+                              p.robot, p.behaviour, leave)
+
+    # As the coordinator: a contact that failed once beats no plan at all.
+    return plans.match(plan(avoid) or plan(()), _positions(team), box, p.robot)
 
 
 def _assemble(team: _Team, pushes: Sequence[m.Assignment]) -> list[float]:
