@@ -83,6 +83,9 @@ def decide(state: TaskState, kb: KnowledgeBase, params: LearnerParams, seed: int
     if arb.choice == "rl":
         action, chosen = rl_prop.action, rl_prop.assignments
     else:
-        action, chosen = catalogued(state, params, ga_prop.genes), ga_prop.assignments
+        # A formation cut down to the robots that can stand is no catalogue action as executed.
+        whole = len(ga_prop.assignments) == len(state.robots)
+        action = catalogued(state, params, ga_prop.genes) if whole else None
+        chosen = ga_prop.assignments
     return Decision(state.term, state.round, seed, target, alpha, s, ga_prop, rl_prop, arb,
                     action, chosen, strategy, int(usable.sum()))

@@ -14,6 +14,10 @@ box takes 4-6 s of sim time against a push of 1-3 s, so a formation that gains a
 push but must be walked to loses ground per second. The GA's proposal is therefore the better,
 per second of round, of the GA's best and the robots' current contacts re-aimed (the paper
 is silent on the cost of changing strategies; its rounds assume the robots are at hand).
+
+A GA formation leaves out the robots whose genes put them where no robot can stand (they push
+nothing in its fitness); the leader would refuse the whole Advice for them. A catalogue action
+stays a whole team's formation, since Q learns it as one.
 """
 
 from __future__ import annotations
@@ -144,25 +148,29 @@ def ga_proposal(state: TaskState, kb: KnowledgeBase, params: LearnerParams, targ
     stay = None if here is None else formation.stay_genes(t, lut, here, params.ga)
     seeded = list(seeded) if stay is None else [stay[0], *seeded]
     result = ga.evolve(t, lut, params.ga, rng, seeded)
-    best, kept = _ga_candidate(state, kb, params, t, target, result.genes, result.fitness), False
+    best = _ga_candidate(state, kb, params, t, target, result.genes, result.fitness, usable)
+    kept = False
     if stay is not None:
-        other = _ga_candidate(state, kb, params, t, target, stay[0], stay[1])
+        other = _ga_candidate(state, kb, params, t, target, stay[0], stay[1], usable)
         if other[2].reward * other[3] > best[2].reward * best[3]:
             best, kept = other, True
     genes, fit, prediction, factor, (fx, fy, tq) = best
     thetas, betas = t.theta[list(genes)].tolist(), t.beta[list(genes)].tolist()
-    return GAProposal(assign(state, thetas, betas), fit, result.generations,
+    return GAProposal(assign(state, thetas, betas, usable), fit, result.generations,
                       result.repaired and not kept, (fx, fy), tq, prediction, genes,
                       len(seeded), aim, kept, factor)
 
 
 def _ga_candidate(state: TaskState, kb: KnowledgeBase, params: LearnerParams, t: ga.Tables,
-                  target: Point, genes: Sequence[int], fit: float
+                  target: Point, genes: Sequence[int], fit: float, usable: NDArray[np.bool_]
                   ) -> tuple[tuple[int, ...], float, ExpectedResponse, float,
                              tuple[float, float, float]]:
     """(genes, fitness, prediction, round factor, wrench) of one GA formation."""
     n, idx = len(state.robots), list(genes)
-    fx, fy, tq = (t.wrench[idx].sum(axis=0) * (n * state.max_force)).tolist()
+    # Only the robots that can stand where their genes put them push (assign leaves out the
+    # others): the GA's fitness counts the others as nothing, and so does the prediction.
+    pushing = [g for g in idx if usable[g & (ga.CODES - 1)]] or idx
+    fx, fy, tq = (t.wrench[pushing].sum(axis=0) * (n * state.max_force)).tolist()
     tq *= t.half_diagonal
     walks = formation.walk(kb.formation, t.beta[idx].tolist(), params.formation)
     return (tuple(int(g) for g in genes), float(fit),
@@ -185,6 +193,10 @@ def rl_proposal(state: TaskState, kb: KnowledgeBase, params: LearnerParams, targ
         formation.walks(kb.formation, cat.beta, params.formation), params.formation)
     value = (trust * (1.0 - params.q.discount) * kb.q[s] + (1.0 - trust) * predicted) * factor
     codes = np.rint(np.mod(cat.beta, 1.0) * ga.CODES).astype(np.int64) % ga.CODES
+    # A catalogue action is a whole team's formation, and Q learns what it gained as such: so
+    # it is never cut down to the robots that can stand (the GA's formations are). Against
+    # the walls, with no action whose contacts are all usable, the leader refuses the RL
+    # proposal and plans the round itself.
     allowed = usable[codes].all(axis=1)
     a, explored = qlearning.choose_ranked(value, allowed, predicted > 0, params.q.exploration,
                                           rng, skip=min(state.stagnant, 1))
@@ -199,11 +211,23 @@ def catalogued(state: TaskState, params: LearnerParams, genes: Sequence[int]) ->
     return _sorted_actions(catalogue_genes(state, params)).get(tuple(sorted(genes)))
 
 
-def assign(state: TaskState, thetas: Sequence[float], betas: Sequence[float]
-           ) -> tuple[RobotPush, ...]:
-    """Robot i of the request pushes the i-th (theta, beta) at full force."""
-    return tuple(RobotPush(r, th, b, state.max_force)
-                 for r, th, b in zip(state.robots, thetas, betas, strict=True))
+def assign(state: TaskState, thetas: Sequence[float], betas: Sequence[float],
+           usable: NDArray[np.bool_] | None = None) -> tuple[RobotPush, ...]:
+    """Robot i of the request pushes the i-th (theta, beta) at full force.
+
+    A robot whose contact is not ``usable`` (no robot can stand there) is left out, unless that
+    would leave none: it pushes nothing in the GA's fitness, and the leader refuses a whole
+    Advice with a contact nobody can get to. (A box in a corner had every round's Advice
+    refused: with two faces against the walls, the GA's best formations parked the robots it
+    had no use for on those faces.)
+    """
+    pushes = tuple(RobotPush(r, th, b, state.max_force)
+                   for r, th, b in zip(state.robots, thetas, betas, strict=True))
+    if usable is None:
+        return pushes
+    codes = [round(b % 1.0 * ga.CODES) % ga.CODES for b in betas]
+    kept = tuple(p for p, c in zip(pushes, codes, strict=True) if usable[c])
+    return kept or pushes
 
 
 def predict_push(state: TaskState, kb: KnowledgeBase, params: LearnerParams, target: Point,

@@ -216,3 +216,25 @@ def test_unreached_contacts_round_trip_and_must_be_finite() -> None:
     assert TaskState.from_dict(json.loads(json.dumps(s.to_dict()))) == s
     with pytest.raises(ValueError, match="finite"):
         state(unreached=(math.nan,))
+
+
+@pytest.mark.parametrize("box", [(31.0, 369.0, 0.0), (22.0, 356.0, -1.64), (369.0, 31.0, 0.2),
+                                 (200.0, 21.0, 0.0)])
+@pytest.mark.parametrize("seed", range(4))
+def test_a_box_against_the_walls_gets_no_contact_nobody_can_stand_at(
+        box: tuple[float, float, float], seed: int) -> None:
+    # The leader refuses a whole Advice with such a contact: a box in a corner had every
+    # round's advice refused, because the GA parked the robots it had no use for there.
+    from agents.learner.reach import usable_codes
+
+    s = state(box=box, goal=(200.0, 200.0))
+    usable = usable_codes(s.box, s.box_size, s.robot_radius, s.arena, s.obstacles,
+                          PARAMS.reach.stand_margin, PARAMS.reach.approach, 32)
+    d = decide(s, KnowledgeBase.fresh(PARAMS), PARAMS, seed, "ga")
+    assert d.ga.assignments, "at least one robot pushes"
+    assert all(usable[c] for c in _codes(d.ga.assignments))
+    assert len({a.robot for a in d.ga.assignments}) == len(d.ga.assignments)
+    if len(d.ga.assignments) < len(ROBOTS):  # cut down: no catalogue action as executed
+        assert d.action is None
+    # The Q-learner's catalogue formations stay whole (Q learns them as such).
+    assert len(d.rl.assignments) == len(ROBOTS)
