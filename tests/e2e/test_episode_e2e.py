@@ -24,11 +24,12 @@ from protocol.bus.transport import free_loopback_endpoint
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def run_episode(tmp_path: Path, scenario: str, seed: int) -> tuple[dict[str, Any], Path]:
+def run_episode(tmp_path: Path, scenario: str, seed: int, *extra: str
+                ) -> tuple[dict[str, Any], Path]:
     out = tmp_path / f"{scenario}-{seed}.mcap"
     cmd = [sys.executable, "-m", "agents.cli", "run", scenario, "--seed", str(seed), "--json",
            "--speed", "max", "--listen", free_loopback_endpoint(),
-           "--run", f"e2e-{scenario}-{seed}", "--out", str(out)]
+           "--run", f"e2e-{scenario}-{seed}", "--out", str(out), *extra]
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900)
     assert proc.stdout, f"no summary; stderr:\n{proc.stderr[-3000:]}"
     summary: dict[str, Any] = json.loads(proc.stdout)
@@ -127,3 +128,16 @@ def test_six_robots_reach_the_goal_with_the_protocol_intact(tmp_path: Path) -> N
     truth = messages(out, "GroundTruth")
     assert {r["id"] for r in truth[-1][2]["robots"]} == team
     assert truth[-1][2]["complete"], "ground truth does not agree that the box is at the goal"
+
+
+def test_a_box_in_a_corner_gets_the_learners_strategy_and_reaches_the_goal(
+        tmp_path: Path) -> None:
+    # Two faces against the walls: the GA used to park the robots it had no use for there, the
+    # leader refused every such Advice, and its own plan rocked the box in a cycle.
+    summary, out = run_episode(tmp_path, "corner", 1, "--strategy", "ga")
+    assert summary["success"], summary
+    begun = check_protocol(out)
+    assert 0 < begun <= summary["rounds"], (begun, summary["rounds"])
+    first = min((msg for _, _, msg in messages(out, "Command")), key=lambda m: m["round"])
+    assert first["source"] == "ga", first  # the learner's advice was taken, not refused
+    assert 0 < len(first["assignments"]) <= 3

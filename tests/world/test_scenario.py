@@ -37,7 +37,8 @@ def test_a_shipped_scenario_is_found_by_name_and_a_file_wins(tmp_path: Path,
     monkeypatch.chdir(tmp_path)
     (tmp_path / "paper").write_text("seed = 3\n", encoding="utf-8")
     assert find_scenario("paper") == Path("paper")
-    with pytest.raises(LookupError, match=r"'nope' \(shipped scenarios: goal-change, obstacles"):
+    with pytest.raises(LookupError,
+                       match=r"'nope' \(shipped scenarios: corner, goal-change, obstacles"):
         find_scenario("nope")
 
 
