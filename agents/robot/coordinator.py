@@ -117,8 +117,7 @@ class Coordinator:
         self._failures = 0
         # Contacts robots could not get to since the box last moved, each with how often a
         # robot failed there or next to it (a timeout counts as ``unreached_after`` at once).
-        self._blocked_betas: list[float] = []
-        self._misses: list[int] = []
+        self._missed: dict[float, int] = {}
         self._settled: list[Point] = []
         self._last: Command | None = None
         self._unresponsive = False
@@ -284,12 +283,9 @@ class Coordinator:
     def _fallback(self) -> list[Assignment]:
         obs = self._latest
         assert obs is not None
-        def plan(avoid: Sequence[float]) -> list[Assignment]:
-            return plans.fallback(obs.box, self._round.goal, self._team(), obs.robots,
-                                  obs.obstacles, self._p.robot, self._p.behaviour, avoid)
-
-        # Every useful contact failed once: trying one again beats standing still for good.
-        return plan(self._blocked_betas) or plan(())
+        return plans.fallback(obs.box, self._round.goal, self._team(), obs.robots,
+                              obs.obstacles, self._p.robot, self._p.behaviour,
+                              list(self._missed))
 
     def _command(self, assignments: Sequence[Assignment], source: Source) -> None:
         if not assignments:  # nobody can stand anywhere useful: try again on the next estimate
@@ -342,7 +338,7 @@ class Coordinator:
         self._failures, self._last = 0, cmd
         if math.dist((obs.box.x, obs.box.y), (r.before.x, r.before.y)) >= b.stagnation_distance:
             # The box moved: the ways to its faces may be open again.
-            self._blocked_betas, self._misses = [], []
+            self._missed = {}
         self.phase = LeadPhase.OBSERVE
         self._start(obs)
 
@@ -351,12 +347,10 @@ class Coordinator:
         and count the miss against every remembered contact near it."""
         near = self._p.behaviour.unreached_near
         for beta in betas:
-            if beta not in self._blocked_betas:
-                self._blocked_betas.append(beta)
-                self._misses.append(0)
-            for i, other in enumerate(self._blocked_betas):
+            self._missed.setdefault(beta, 0)
+            for other in self._missed:
                 if abs(math.remainder(beta - other, 1.0)) <= near:
-                    self._misses[i] += weight
+                    self._missed[other] += weight
 
     def _told_unreached(self) -> list[float]:
         """The contacts the learner is told to leave out: those missed ``unreached_after`` times.
@@ -364,7 +358,7 @@ class Coordinator:
         behind a team-mate still on its way, and the same contact asked again is then mostly
         reached (issue 13's obstacle logs: leaving out every Blocked contact lost rounds)."""
         after = self._p.behaviour.unreached_after
-        return [b for b, n in zip(self._blocked_betas, self._misses, strict=True) if n >= after]
+        return [b for b, n in self._missed.items() if n >= after]
 
     def _replan(self, *, failed: bool) -> None:
         self._failures += int(failed)

@@ -136,8 +136,18 @@ def fallback(box: Pose, goal: GoalPose, robots: Sequence[str], positions: Mappin
              avoid: Sequence[float] = ()) -> list[Assignment]:
     """The leader's built-in strategy: push toward the goal from where pushing helps most.
 
-    ``avoid`` lists contact points (betas) that failed this stretch of rounds (Blocked).
+    ``avoid`` lists contact points (betas) that failed this stretch of rounds (Blocked). If
+    avoiding them leaves no plan, they are tried again: a contact that failed once beats
+    standing still for good while the box stays put.
     """
+    plan = _fallback(box, goal, robots, positions, obstacles, robot, params, avoid)
+    return plan if plan or not avoid else _fallback(box, goal, robots, positions, obstacles,
+                                                    robot, params, ())
+
+
+def _fallback(box: Pose, goal: GoalPose, robots: Sequence[str], positions: Mapping[str, Point],
+              obstacles: Sequence[Obstacle], robot: RobotParams, params: BehaviourParams,
+              avoid: Sequence[float]) -> list[Assignment]:
     size, r = robot.box_size, robot.radius
     betas = [k / _CANDIDATES for k in range(_CANDIDATES)]
     limit = robot.push_cone - params.cone_margin

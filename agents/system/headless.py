@@ -198,13 +198,9 @@ def _assignments(team: _Team, d: Decision, unreached: Sequence[float]
 def _own_plan(team: _Team, avoid: Sequence[float]) -> list[m.Assignment]:
     """The leader's fallback, away from the contacts robots could not get to."""
     box, p = _box(team), team.params
-
-    def plan(leave: Sequence[float]) -> list[m.Assignment]:
-        return plans.fallback(box, _goal(team), list(team.ids), _positions(team), team.obstacles,
-                              p.robot, p.behaviour, leave)
-
-    # As the coordinator: a contact that failed once beats no plan at all.
-    return plans.match(plan(avoid) or plan(()), _positions(team), box, p.robot)
+    own = plans.fallback(box, _goal(team), list(team.ids), _positions(team), team.obstacles,
+                         p.robot, p.behaviour, avoid)
+    return plans.match(own, _positions(team), box, p.robot)
 
 
 def _assemble(team: _Team, pushes: Sequence[m.Assignment]) -> list[float]:

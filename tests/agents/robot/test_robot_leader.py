@@ -412,8 +412,7 @@ def test_the_leaders_plan_goes_back_to_a_failed_contact_rather_than_stand_still(
     # leader no plan at all, round after round, while the box (and so the list) stayed put.
     async def body(bench: Bench) -> None:
         coordinator = await make_leader(bench)
-        every = [k / 64 for k in range(64)]  # every candidate contact failed
-        coordinator._blocked_betas, coordinator._misses = every, [1] * len(every)
+        coordinator._missed = {k / 64: 1 for k in range(64)}  # every candidate failed
         bench.kill("learner")
         await until(lambda: bench.agent.leadership.team.gone("learner"))
         bench.world_state(BOX)

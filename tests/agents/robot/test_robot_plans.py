@@ -50,6 +50,8 @@ def test_the_fallback_skips_faces_against_a_wall_and_blocked_contacts() -> None:
     avoid = [a.beta for a in plan]
     again = plans.fallback(box, goal, TEAM, {}, [], ROBOT, PARAMS, avoid)
     assert not {round(a.beta, 4) for a in again} & {round(b, 4) for b in avoid}
+    everything = [k / 64 for k in range(64)]  # every contact failed: try them again, not none
+    assert plans.fallback(box, goal, TEAM, {}, [], ROBOT, PARAMS, everything) == plan
 
 
 def test_the_fallback_gives_the_nearest_robot_each_contact() -> None:
