@@ -55,6 +55,10 @@ PLACEMENTS = ("process", "shared", "one")
 RUN = "bench-world"
 #: Sim seconds skipped at the start (imports, caches, the first frames).
 WARMUP_S = 2.0
+#: The shortest measured stretch in wall seconds, whatever ``--sim-seconds`` says: the rate is
+#: read from the world's 5 Hz heartbeats, and a fast placement on an idle machine runs 30 sim s
+#: in a tenth of a second, between two of them.
+MIN_WALL_S = 2.0
 
 
 def spawn(args: list[str]) -> subprocess.Popen[bytes]:
@@ -102,11 +106,17 @@ class Marks:
 
     beats: list[tuple[float, float, dict[str, Any]]]
 
+    def measured(self) -> list[tuple[float, float, dict[str, Any]]]:
+        """The beats after the warm-up."""
+        return [b for b in self.beats if b[1] >= WARMUP_S]
+
     def rate(self) -> float:
         """Sim seconds per wall second after the warm-up."""
-        start = next(b for b in self.beats if b[1] >= WARMUP_S)
-        end = self.beats[-1]
-        return (end[1] - start[1]) / (end[0] - start[0])
+        beats = self.measured()
+        if len(beats) < 2 or beats[-1][0] <= beats[0][0]:
+            raise RuntimeError(f"{len(beats)} heartbeat(s) of the world after its warm-up: "
+                               "too few to give a rate (its time limit came too soon?)")
+        return (beats[-1][1] - beats[0][1]) / (beats[-1][0] - beats[0][0])
 
     def phases_ms(self) -> dict[str, float]:
         """Mean milliseconds per tick of each of the world's phases, after the warm-up."""
@@ -154,10 +164,16 @@ async def follow(bus: Bus, sim_seconds: float,
     # decoding every GroundTruth, keeps the measuring process from competing for the cores.
     def on_heartbeat(msg: m.Heartbeat) -> None:
         sim_time = msg.info.get("sim_time")
-        if not isinstance(sim_time, float | int) or msg.state != "running":
+        if not isinstance(sim_time, float | int):
+            return
+        if msg.state != "running":
+            if marks.measured():  # the world reached its time limit: measure what ran
+                done.set()
             return
         marks.beats.append((msg.header.wall_time, float(sim_time), dict(msg.info)))
-        if sim_time >= WARMUP_S + sim_seconds:
+        measured = marks.measured()
+        if (sim_time >= WARMUP_S + sim_seconds
+                and measured[-1][0] - measured[0][0] >= MIN_WALL_S):
             done.set()
 
     sub = bus.subscribe(t.HEARTBEAT, on_heartbeat, id="world")
