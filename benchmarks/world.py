@@ -106,6 +106,18 @@ class Marks:
 
     beats: list[tuple[float, float, dict[str, Any]]]
 
+    def add(self, wall_time: float, sim_time: float, info: dict[str, Any], running: bool,
+            sim_seconds: float) -> bool:
+        """Take one heartbeat; True once the measured stretch is long enough: ``sim_seconds``
+        past the warm-up and at least :data:`MIN_WALL_S` of wall time, or the world stopped
+        running (its time limit) after the warm-up."""
+        if not running:
+            return bool(self.measured())
+        self.beats.append((wall_time, sim_time, info))
+        measured = self.measured()
+        return (sim_time >= WARMUP_S + sim_seconds
+                and measured[-1][0] - measured[0][0] >= MIN_WALL_S)
+
     def measured(self) -> list[tuple[float, float, dict[str, Any]]]:
         """The beats after the warm-up."""
         return [b for b in self.beats if b[1] >= WARMUP_S]
@@ -166,14 +178,8 @@ async def follow(bus: Bus, sim_seconds: float,
         sim_time = msg.info.get("sim_time")
         if not isinstance(sim_time, float | int):
             return
-        if msg.state != "running":
-            if marks.measured():  # the world reached its time limit: measure what ran
-                done.set()
-            return
-        marks.beats.append((msg.header.wall_time, float(sim_time), dict(msg.info)))
-        measured = marks.measured()
-        if (sim_time >= WARMUP_S + sim_seconds
-                and measured[-1][0] - measured[0][0] >= MIN_WALL_S):
+        if marks.add(msg.header.wall_time, float(sim_time), dict(msg.info),
+                     msg.state == "running", sim_seconds):
             done.set()
 
     sub = bus.subscribe(t.HEARTBEAT, on_heartbeat, id="world")
