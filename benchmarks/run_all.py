@@ -100,9 +100,12 @@ def main(argv: list[str] | None = None) -> int:
 def measure(args: argparse.Namespace) -> tuple[list[Figure], dict[str, str], dict[str, Any]]:
     """Run the benchmarks ``args`` ask for; figures, extra markdown, and what the run was."""
     rounds = args.rounds or (2 if args.quick else 3)
+    began = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     figures, extras = run(args.only or list(BENCHMARKS), rounds, args.quick)
+    ended = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     loads = [x for f in figures for x in f.loads]
-    meta = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "cpus": os.cpu_count(),
+    # The span, not only its end: a full run takes 20 minutes to hours, and the load moves.
+    meta = {"date": began if began == ended else f"{began} to {ended}", "cpus": os.cpu_count(),
             "python": platform.python_version(), "mode": "quick" if args.quick else "full",
             "rounds": rounds, "load_min": round(min(loads, default=0.0), 1),
             "load_max": round(max(loads, default=0.0), 1)}
