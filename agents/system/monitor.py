@@ -97,6 +97,7 @@ class EpisodeMonitor:
         self._begins: list[float] = []
         self._experiences: set[str] = set()
         self._learner_taken = 0
+        self._learner_heard = False  # a learner elsewhere (another host's launch) counts too
         self._all_taken = asyncio.Event()
 
     def start(self) -> None:
@@ -174,11 +175,19 @@ class EpisodeMonitor:
 
     async def learned_everything(self) -> None:
         """Wait until the learner has taken in as many experiences as the leaders sent (its
-        heartbeat's ``taken``): the end of an episode waits for a learner that is catching up."""
+        heartbeat's ``taken``): the end of an episode waits for a learner that is catching up.
+        A run without a learner (``--strategy plan``) has nothing to wait for: the leader's own
+        rounds still send their Experience, and the end of every such episode used to wait the
+        whole settling time for a learner that was never started."""
+        if not self._learner_heard and not any(
+                a.kind == "learner" for a in self.supervisor.spec.agents):
+            return
         await self._all_taken.wait()
 
     def _on_heartbeat(self, msg: m.Heartbeat) -> None:
         taken = msg.info.get("taken")
+        if msg.kind == "learner":
+            self._learner_heard = True
         if msg.agent == "learner" and isinstance(taken, int):
             self._learner_taken = taken
             self._check_taken()
