@@ -24,10 +24,22 @@ proportional to the running mean |reward| (so the arbitrator is scale-free), cli
 with the decision's seeded rng; every input, the temperature and both values are returned (and
 logged in every Advice).
 
-One rule beyond the paper's probabilistic choice (issue 13's review): when one value says the
-box gains ground and the other says it loses ground, the gainer is taken with certainty. The
-paper's arbitration is probabilistic to keep both sources tried, but trying a predicted loss
-costs a round of the task; exploration is the Q-learner's ε-greedy (counted once, not twice).
+Two rules beyond the paper's probabilistic choice:
+
+* (issue 13's review) when one value says the box gains ground and the other says it loses
+  ground, the gainer is taken with certainty. The paper's arbitration is probabilistic to keep
+  both sources tried, but trying a predicted loss costs a round of the task; exploration is the
+  Q-learner's ε-greedy (counted once, not twice).
+* (2026-12-24) an RL action the Q-learner has learned from fewer than ``min_visits`` times does
+  not overrule the GA (unless the GA's proposal is the predicted loss). Its estimate is then the
+  dynamic model's alone: the same model that scores the GA's proposal, taken at the best of the
+  16 catalogue actions (so it runs high wherever the model errs: the maximum of noisy
+  predictions), and the GA's search started from that very formation. The paper's hybrid has
+  the RL bring what it learned; untried, it brings nothing the GA lacks. Measured on the real
+  system (30 seeds, fresh knowledge), the hybrid without this rule was behind the GA alone on
+  all four scenarios: median +4.2 s on ``paper``, +8.4 on ``obstacles``, +3.7 on
+  ``goal-change``, +2.7 on ``oriented`` (one failure). With a knowledge base that has learned
+  (``--knowledge``), the choice is the probabilistic one above.
 """
 
 from __future__ import annotations
@@ -122,7 +134,8 @@ class Arbitration:
     rl_value: float  #: the RL's value after blending
     inputs: ArbiterInputs
     temperature: float = 1.0  #: of the softmax, in reward units
-    forced: bool = False  #: one value predicted a gain, the other a loss: no draw against it
+    forced: bool = False  #: no draw: one value predicted a gain and the other a loss, or the
+    #: RL action was untried (fewer than ``min_visits``), so the GA was taken
     rl_estimate: float = 0.0  #: the RL's estimate before its record (Q trusted by visits, else
     #: the prediction): the base its residual is taken from
 
@@ -155,6 +168,8 @@ def arbitrate(inputs: ArbiterInputs, params: ArbiterParams, rng: np.random.Gener
     forced = (ga_value > 0.0) != (rl_value > 0.0)
     if forced:
         p_ga = 1.0 if ga_value > 0.0 else 0.0
+    elif inputs.rl_visits < params.min_visits:  # untried: nothing learned to set against the GA
+        p_ga, forced = 1.0, True
     u = float(rng.random())  # drawn always, so the stream stays aligned
     choice: Source = "ga" if u < p_ga else "rl"
     return Arbitration(p_ga, 1.0 - p_ga, choice, ga_value, rl_value, inputs, temperature, forced,

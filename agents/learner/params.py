@@ -150,6 +150,10 @@ class ArbiterParams:
     scale_floor: float = 1.0
     #: Visits at which a Q value is trusted half-and-half against the model's prediction.
     visit_prior: float = 5.0
+    #: Visits of (state, action) before the RL proposal may be drawn against the GA's
+    #: (arbitrator.py: untried, its estimate is the GA's own model at its most optimistic).
+    #: Headless, 30 seeds: 1 and 3 gave the same episodes (the GA's, with fresh knowledge).
+    min_visits: int = 3
     #: Realised-reward rounds at which a source's record counts half against its prediction.
     record_prior: float = 5.0
     #: Weight of the newest reward in the running means (after the first 1/rate rounds).
@@ -159,6 +163,7 @@ class ArbiterParams:
         _check(0.0 <= self.p_min <= 0.5, "p_min must be in [0, 0.5]")
         _check(self.temperature > 0.0 and self.scale_floor > 0.0, "temperature/scale must be > 0")
         _check(self.visit_prior > 0.0 and self.record_prior > 0.0, "priors must be > 0")
+        _check(self.min_visits >= 0, "min_visits must be >= 0")
         _check(0.0 < self.stats_rate <= 1.0, "stats_rate must be in (0, 1]")
 
 

@@ -15,7 +15,10 @@ from agents.learner.arbitrator import (
 )
 from agents.learner.params import ArbiterParams
 
-PARAMS = ArbiterParams()
+#: The draw itself: most tests weigh an RL action of any visit count (the rule that an untried
+#: one does not overrule the GA has tests of its own, with the default parameters).
+PARAMS = ArbiterParams(min_visits=0)
+DEFAULTS = ArbiterParams()
 
 
 def inputs(ga: float = 1.0, rl: float = 1.0, q: float = 0.0, visits: int = 0,
@@ -35,13 +38,35 @@ def test_probabilities_sum_to_one_and_respect_p_min() -> None:
                              SourceStats(int(rng.integers(0, 50)), float(abs(rng.normal(0, 9)))))
         ga, rl, q = rng.normal(0, 1e3, 3).tolist()
         i = inputs(ga, rl, q, int(rng.integers(0, 100)), stats)
-        a = arbitrate(i, PARAMS, rng)
-        assert a.p_ga + a.p_rl == pytest.approx(1.0)
-        if a.forced:  # a predicted gain against a predicted loss: the gainer, certainly
-            assert a.p_ga == (1.0 if a.ga_value > 0 else 0.0)
-        else:
-            assert PARAMS.p_min <= a.p_ga <= 1 - PARAMS.p_min
-        assert a.choice in ("ga", "rl") and a.inputs == i
+        for params in (PARAMS, DEFAULTS):
+            a = arbitrate(i, params, rng)
+            assert a.p_ga + a.p_rl == pytest.approx(1.0)
+            if (a.ga_value > 0) != (a.rl_value > 0):  # a predicted gain against a loss
+                assert a.forced and a.p_ga == (1.0 if a.ga_value > 0 else 0.0)
+            elif i.rl_visits < params.min_visits:  # an untried RL action: the GA
+                assert a.forced and a.p_ga == 1.0
+            else:
+                assert not a.forced and params.p_min <= a.p_ga <= 1 - params.p_min
+            assert a.choice in ("ga", "rl") and a.inputs == i
+
+
+def test_an_untried_rl_action_never_overrules_the_ga_however_well_it_is_predicted() -> None:
+    rng = np.random.default_rng(3)
+    for visits in range(DEFAULTS.min_visits):
+        a = arbitrate(inputs(ga=10.0, rl=40.0, visits=visits), DEFAULTS, rng)
+        assert (a.choice, a.p_ga, a.forced) == ("ga", 1.0, True)
+        assert a.rl_value > a.ga_value  # the values are still logged as they are
+
+
+def test_a_tried_rl_action_is_drawn_as_before() -> None:
+    tried = inputs(ga=10.0, rl=40.0, visits=DEFAULTS.min_visits)
+    assert p_ga(tried, DEFAULTS) == pytest.approx(p_ga(tried, PARAMS))
+    assert p_ga(tried, DEFAULTS) < 0.1
+
+
+def test_an_untried_rl_action_is_still_taken_against_a_predicted_loss() -> None:
+    a = arbitrate(inputs(ga=-5.0, rl=8.0, visits=0), DEFAULTS, np.random.default_rng(0))
+    assert (a.choice, a.p_ga, a.forced) == ("rl", 0.0, True)
 
 
 def test_extreme_inputs_hit_the_floor_not_zero() -> None:

@@ -164,9 +164,11 @@ def test_the_q_learner_prefers_the_action_the_robots_stand_in() -> None:
 
 def test_the_arbitrator_marks_down_the_proposal_that_walks() -> None:
     stay, walk = formation.round_factor(False, FORMATION), formation.round_factor(True, FORMATION)
-    # Equal predictions: the one that walks loses (it was a coin flip before) ...
+    # Equal predictions: the one that walks loses (it was a coin flip before) ... (an RL action
+    # drawn at all: an untried one never overrules the GA, so the rule is off here)
     wins = [arbitrate(ArbiterInputs(18.0, 18.0, 0.0, 0, 0.9, ArbiterStats(), walk, stay),
-                      ArbiterParams(), np.random.default_rng(k)).choice for k in range(50)]
+                      ArbiterParams(min_visits=0), np.random.default_rng(k)).choice
+            for k in range(50)]
     assert wins.count("rl") >= 45
     # ... and when neither walks the values stay on one round's scale.
     same = arbitrate(ArbiterInputs(18.0, 12.0, 0.0, 0, 0.9, ArbiterStats(), walk, walk),
