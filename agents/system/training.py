@@ -6,6 +6,13 @@ accumulates across episodes and across training sessions. The learning curve, on
 episode: success, rounds and sim time to the goal, mean reward per round, and Q coverage (the
 visited fraction of the Q table, and the entries visited in that episode).
 
+Training explores: its episodes let the arbitrator draw an RL action the Q-learner has not yet
+learned from (``ArbiterParams.min_visits`` 0), as the paper's learner does, so Q learns from
+its own actions. Everywhere else (the holdout below, every real run) an untried RL action does
+not overrule the GA (:mod:`agents.learner.arbitrator`): training is where trying costs nothing
+but time, and a base trained without it learned nearly nothing (Q coverage 0.04 after 60
+`paper` episodes against 0.25).
+
 Then the trained base is compared with a fresh one on ``holdout`` seeds that training never saw
 (the same seeds for both; each episode still learns as it goes, as a real run does): the median
 rounds of each and the reduction. Written to ``DIR/curve.json`` and ``DIR/curve.png``.
@@ -60,11 +67,12 @@ def train(plan: TrainPlan, on_episode: Callable[[dict[str, Any]], None] | None =
           ) -> dict[str, Any]:
     """Run the plan; returns (and writes) the curve and the holdout comparison."""
     params = LearnerParams()
+    exploring = exploring_params(params)
     kb = knowledge.load(plan.knowledge, params)
     curve = []
     for k in range(plan.episodes):
         seed = plan.first_seed + k
-        result, learned = run_headless(_resolved(plan, seed), kb, params, plan.strategy, seed)
+        result, learned = run_headless(_resolved(plan, seed), kb, exploring, plan.strategy, seed)
         learned = dataclasses.replace(learned, episodes=learned.episodes + 1)
         curve.append(_point(k, seed, result, kb, learned))
         kb = learned
@@ -79,6 +87,11 @@ def train(plan: TrainPlan, on_episode: Callable[[dict[str, Any]], None] | None =
     (plan.out / "curve.json").write_text(json.dumps(report, indent=2), encoding="utf-8")
     plot_curve(report, plan.out / "curve.png")
     return report
+
+
+def exploring_params(params: LearnerParams) -> LearnerParams:
+    """``params`` for training episodes: untried RL actions may be drawn against the GA."""
+    return dataclasses.replace(params, arbiter=dataclasses.replace(params.arbiter, min_visits=0))
 
 
 def _resolved(plan: TrainPlan, seed: int) -> Any:

@@ -82,3 +82,15 @@ def test_headless_rounds_fail_as_the_leaders_do(monkeypatch: pytest.MonkeyPatch)
     assert sources[0] == f"leader avoiding {sorted(missed)}"  # after fallback_after_failures
     assert sources[1] == "pushed"
     assert requests[2] == ()  # that push moved the box: the ways to its faces may be open
+
+
+def test_training_tries_rl_actions_that_a_real_run_would_not_draw_yet(tmp_path: Path) -> None:
+    # A fresh base has no visits: in a real run (the defaults) the GA's proposal is executed
+    # every round; training draws between the two, so the Q-learner's own actions are tried.
+    report = train(TrainPlan(PAPER, 3, tmp_path / "kb.json", tmp_path / "out", holdout=0))
+    assert sum(p["choices"].get("rl", 0) for p in report["curve"]) > 0
+    params = LearnerParams()
+    for seed in (1, 2, 3):
+        result, _ = run_headless(resolve(PAPER.model_copy(update={"seed": seed})),
+                                 KnowledgeBase.fresh(params), params, "hybrid", seed)
+        assert result.choices.get("rl", 0) == 0
