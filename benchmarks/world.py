@@ -132,8 +132,8 @@ class Marks:
 
     def phases_ms(self) -> dict[str, float]:
         """Mean milliseconds per tick of each of the world's phases, after the warm-up."""
-        start = next(b for b in self.beats if b[1] >= WARMUP_S)[2]
-        end = self.beats[-1][2]
+        beats = self.measured()
+        start, end = beats[0][2], beats[-1][2]
         ticks = max(1, int(end["tick"]) - int(start["tick"]))
         return {p: round((float(end[f"ms_{p}"]) - float(start[f"ms_{p}"])) / ticks, 3)
                 for p in PHASES}

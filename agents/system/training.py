@@ -11,7 +11,7 @@ learned from (``ArbiterParams.min_visits`` 0), as the paper's learner does, so Q
 its own actions. Everywhere else (the holdout below, every real run) an untried RL action does
 not overrule the GA (:mod:`agents.learner.arbitrator`): training is where trying costs nothing
 but time, and a base trained without it learned nearly nothing (Q coverage 0.04 after 60
-`paper` episodes against 0.25).
+`paper` episodes against 0.22).
 
 Then the trained base is compared with a fresh one on ``holdout`` seeds that training never saw
 (the same seeds for both; each episode still learns as it goes, as a real run does): the median
