@@ -16,6 +16,8 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from protocol.liveness import BASE_PERIOD_S, MAX_PERIOD_S
+
 __all__ = [
     "Advice",
     "AgentParams",
@@ -127,11 +129,16 @@ class Assignment(Frozen):
 
 
 class Heartbeat(Message):
-    """An agent is alive and its event loop is turning; carries its state for the log."""
+    """An agent is alive and its event loop is turning; carries its state for the log.
+
+    ``period`` is the wall seconds until its next heartbeat (it grows with the team:
+    :mod:`protocol.liveness`); receivers time its silence by it.
+    """
 
     agent: str
     kind: str
     state: str = "running"
+    period: Annotated[float, Field(gt=0.0, le=MAX_PERIOD_S)] = BASE_PERIOD_S
     info: dict[str, str | int | float | bool | None] = Field(default_factory=dict)
 
 

@@ -83,6 +83,9 @@ class Leadership:
         self._window_wall = 0.0
         #: A restarted robot joins a team that may already have a leader (see ``deciding``).
         self.restarted = False
+        #: How long a restarted robot waits for its first team-mate's heartbeat: the silence
+        #: after which a peer counts as hung (longer in a large team, which beats more slowly).
+        self.first_beat_wait = b.peer_timeout
 
     # --- this robot ----------------------------------------------------------------------------
 
@@ -98,7 +101,7 @@ class Leadership:
         if not self.election.deciding:
             return False
         if self.restarted and self._team_unheard() and \
-                self.wall() - self._window_wall < self.params.behaviour.peer_timeout:
+                self.wall() - self._window_wall < self.first_beat_wait:
             # A restarted robot that has heard none of its team-mates' heartbeats yet cannot know
             # whether someone leads: at --speed max its sim-time window closes long before the
             # first heartbeat (wall time) arrives, and it would lead the current term a second

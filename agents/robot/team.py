@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from protocol.liveness import silence_timeout
 from protocol.messages import Heartbeat
 
 __all__ = ["Team", "is_robot"]
@@ -25,11 +26,14 @@ class Team:
     """Liveness of the other agents, for failover and for the leader's team list."""
 
     def __init__(self, me: str, peer_timeout: float, clock: Callable[[], float]) -> None:
+        """``peer_timeout``: the least silence that counts as hung; a peer that announces a
+        longer heartbeat period gets :data:`~protocol.liveness.MISSED_BEATS` of them."""
         self.me = me
-        self._timeout = peer_timeout
+        self._floor = peer_timeout
         self._clock = clock
         self._tokens: dict[str, bool] = {}
         self._heard: dict[str, float] = {}
+        self._timeouts: dict[str, float] = {}
         self._robots: set[str] = {me}
 
     def on_token(self, agent: str, alive: bool) -> None:
@@ -41,6 +45,7 @@ class Team:
     def on_heartbeat(self, msg: Heartbeat) -> None:
         """Any agent's heartbeat: it is alive now."""
         self._heard[msg.agent] = self._clock()
+        self._timeouts[msg.agent] = silence_timeout(msg.period, self._floor)
         if msg.kind == "robot" or is_robot(msg.agent):
             self._robots.add(msg.agent)
 
@@ -59,7 +64,7 @@ class Team:
         if self.gone(agent):
             return False
         heard = self._heard.get(agent)
-        return heard is None or self._clock() - heard <= self._timeout
+        return heard is None or self._clock() - heard <= self._timeouts[agent]
 
     def known(self) -> list[str]:
         """Every agent ever heard of (this one included), alive or not, sorted by id."""

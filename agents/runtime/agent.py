@@ -8,8 +8,9 @@ calls ``setup``, and only then declares the agent's liveliness token: a token me
 ready for traffic", which is the readiness barrier the supervisor waits on. Right after
 ``setup`` it publishes the agent's ``AgentParams`` (seed, scenario, effective parameters), so
 that a log holds what a replay needs. A heartbeat task
-publishes ``Heartbeat`` at ~5 Hz from inside the loop, so a stuck loop goes quiet even while its
-token (held by zenoh's threads) stays alive. Every typed subscription of an agent that knows
+publishes ``Heartbeat`` at ~5 Hz (more slowly in a large team: :mod:`protocol.liveness`) from
+inside the loop, so a stuck loop goes quiet even while its token (held by zenoh's threads) stays
+alive. Every typed subscription of an agent that knows
 its run's team (from the scenario) is judged by a :class:`~protocol.bus.guard.Guard`: a message that
 lies is refused and counted, and each heartbeat carries the bus's ``invalid``, ``refused`` and
 ``dropped`` totals (``bus_*``) beside the agent's own fields.
@@ -34,17 +35,21 @@ from agents.runtime.periodic import every
 from protocol.bus.bus import Bus
 from protocol.bus.guard import Guard
 from protocol.bus.transport import Handle, Transport, TransportConfig, ZenohTransport
+from protocol.liveness import BASE_PERIOD_S, heartbeat_period
 from protocol.messages import AgentParams, Heartbeat
 from protocol.topics import AGENT_PARAMS, HEARTBEAT
 
-__all__ = ["HEARTBEAT_PERIOD_S", "RUNS_DIR", "Agent", "AgentOptions", "Lifecycle", "bus_info",
-           "default_log", "live", "loop_factory", "open_transport", "run_agent",
-           "stop_on_signals", "team_of"]
+__all__ = ["HEARTBEAT_PERIOD_S", "OTHER_AGENTS", "RUNS_DIR", "Agent", "AgentOptions", "Lifecycle",
+           "beat_period", "bus_info", "default_log", "live", "loop_factory", "open_transport",
+           "run_agent", "stop_on_signals", "team_of"]
 
 log = logging.getLogger(__name__)
 
-#: Wall-clock period of heartbeats (DESIGN: ~5 Hz).
-HEARTBEAT_PERIOD_S = 0.2
+#: Wall-clock period of heartbeats in a small team (DESIGN: ~5 Hz); larger teams beat more
+#: slowly (:func:`beat_period`).
+HEARTBEAT_PERIOD_S = BASE_PERIOD_S
+#: The agents of a run besides its robots: world, vision, learner and recorder.
+OTHER_AGENTS = 4
 #: Where a run's files go unless ``--out`` says otherwise (relative to the working directory).
 RUNS_DIR = Path("runs")
 
@@ -153,6 +158,13 @@ def team_of(options: AgentOptions) -> frozenset[str] | None:
     return frozenset(f"robot-{i}" for i in range(1, count + 1))
 
 
+def beat_period(options: AgentOptions) -> float:
+    """The heartbeat period of an agent of this run: the base one without a scenario (a probe,
+    a tool), else the one of a run of its team and the other agents."""
+    team = team_of(options)
+    return HEARTBEAT_PERIOD_S if team is None else heartbeat_period(len(team) + OTHER_AGENTS)
+
+
 def _guard(options: AgentOptions) -> Guard | None:
     """The refusal rules of an agent of a run with a team (it has the run's scenario); an agent
     started without one (a probe, a tool) does not know who owns what, so it has none."""
@@ -174,12 +186,15 @@ def bus_info(bus: Bus) -> dict[str, str | int | float | bool | None]:
 
 
 async def _heartbeat(agent: Agent, bus: Bus) -> None:
+    period = beat_period(agent.options)
+
     def beat() -> None:
         bus.publish(HEARTBEAT, Heartbeat(agent=agent.id, kind=agent.kind, state=agent.state,
+                                         period=period,
                                          info={**agent.heartbeat_info(), **bus_info(bus)}),
                     id=agent.id)
 
-    await every(HEARTBEAT_PERIOD_S, beat)  # until cancelled: it beats while the agent stops
+    await every(period, beat)  # until cancelled: it beats while the agent stops
 
 
 def _params_to_recorder(agent: Agent, who: str, alive: bool) -> None:

@@ -4,7 +4,8 @@
   its token and every watcher hears it within milliseconds.
 * **Heartbeats**: a frozen process (SIGSTOP, a stuck loop) keeps its socket, so its token stays
   until the zenoh lease runs out (10 s by default), but its 5 Hz heartbeats stop at once. An
-  agent silent for :data:`HEARTBEAT_TIMEOUT_S` counts as hung.
+  agent silent for :data:`HEARTBEAT_TIMEOUT_S` counts as hung, or for four of its own periods
+  if it announces a longer one (a large team beats more slowly: :mod:`protocol.liveness`).
 
 :class:`HealthWatch` records each detection (wall time, agent, how) so that a fault's detection
 time is the first detection of its target after the fault was injected. It only watches: what
@@ -20,6 +21,7 @@ from dataclasses import dataclass
 from protocol import messages as m
 from protocol import topics as t
 from protocol.bus.bus import Bus
+from protocol.liveness import silence_timeout
 
 __all__ = ["HEARTBEAT_TIMEOUT_S", "Detection", "HealthWatch"]
 
@@ -48,6 +50,7 @@ class HealthWatch:
         self._bus = bus
         self._timeout = timeout
         self._heard: dict[str, float] = {}
+        self._timeouts: dict[str, float] = {}
         self._silent: set[str] = set()
         self._task: asyncio.Task[None] | None = None
 
@@ -70,6 +73,7 @@ class HealthWatch:
 
     def _on_heartbeat(self, msg: m.Heartbeat) -> None:
         self._heard[msg.agent] = time.time()
+        self._timeouts[msg.agent] = silence_timeout(msg.period, self._timeout)
         self._silent.discard(msg.agent)
 
     def _on_alive(self, agent: str, alive: bool) -> None:
@@ -79,12 +83,16 @@ class HealthWatch:
 
     async def _check(self) -> None:
         while True:
-            now = time.time()
-            for agent, heard in list(self._heard.items()):
-                if now - heard > self._timeout and agent not in self._silent:
-                    self._silent.add(agent)
-                    self._detect(agent, "silent")
+            self.check_silence(time.time())
             await asyncio.sleep(CHECK_PERIOD_S)  # a periodic check is the detector itself
 
-    def _detect(self, agent: str, how: str) -> None:
-        self.detections.append(Detection(time.time(), agent, how))
+    def check_silence(self, now: float) -> None:
+        """Detect every agent silent at wall time ``now`` for longer than its timeout: the
+        watch's floor, or four of the periods its heartbeats announce if that is longer."""
+        for agent, heard in list(self._heard.items()):
+            if now - heard > self._timeouts[agent] and agent not in self._silent:
+                self._silent.add(agent)
+                self._detect(agent, "silent", now)
+
+    def _detect(self, agent: str, how: str, now: float | None = None) -> None:
+        self.detections.append(Detection(time.time() if now is None else now, agent, how))
