@@ -141,6 +141,7 @@ class Bus:
         self._closed = False
         self._on_error = on_error
         self.guard = guard
+        memo.joined()  # a second bus in this process makes remembering decodes pay
 
     # --- publishing ------------------------------------------------------------------------
 
@@ -325,6 +326,7 @@ class Bus:
         if self._closed:
             return
         self._closed = True
+        memo.left()
         try:
             for sub in list(self._subscriptions):
                 sub.close()

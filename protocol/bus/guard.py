@@ -39,7 +39,7 @@ from collections.abc import Callable, Collection
 from dataclasses import dataclass
 
 from protocol import messages as m
-from protocol.bus.memo import Recent
+from protocol.bus.memo import Recent, shared
 from protocol.bus.owners import WORLD_SENDERS, owner_problem
 
 __all__ = ["HUGE", "MAX_RATE", "MAX_STEP", "ROUND_SLACK", "TERM_JUMP", "Guard"]
@@ -178,6 +178,8 @@ _judged: Recent[int, tuple[m.Message, str | None]] = Recent()
 def _huge(msg: m.Message) -> str | None:
     if isinstance(msg, m.Heartbeat):
         return None  # its info is free-form for the log (a recorder's byte count is large)
+    if not shared():  # one bus in the process: nobody else judges this message
+        return _too_big([(k, v) for k, v in reversed(msg.__dict__.items()) if k != "header"])
     seen = _judged.get(id(msg))
     if seen is not None and seen[0] is msg:
         return seen[1]

@@ -7,16 +7,22 @@ pydantic models, so one decoded instance can be handed to every subscriber. What
 :class:`~protocol.bus.guard.Guard` judges per receiver (owners, clocks, terms) is still judged
 per receiver; only what depends on the message alone (decoding, the size of its numbers) is done
 once, each remembered in a :class:`Recent`.
+
+Only while the process has more than one bus, though (:func:`joined`, :func:`left`): an agent
+alone in its process (the default placement) hears each payload once, and remembering the last
+512 messages only kept them alive. That cost more than it could save: the bus's delivery of a
+``Sense`` took 10-11 µs with the memory against 5 µs without (decoding alone is 4 µs), as the
+remembered messages and their parts crowd the caches and the collector's older generations.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Hashable
-from typing import Generic, TypeVar
+from typing import Any, Generic, TypeVar
 
 from protocol.messages import Message
 
-__all__ = ["Recent", "decode"]
+__all__ = ["Recent", "decode", "joined", "left", "shared"]
 
 K = TypeVar("K", bound=Hashable)
 V = TypeVar("V")
@@ -34,6 +40,7 @@ class Recent(Generic[K, V]):
     def __init__(self, size: int = SIZE) -> None:
         self._size = size
         self._items: dict[K, V] = {}
+        _memories.append(self)
 
     def get(self, key: K) -> V | None:
         """The value remembered for ``key``, if any."""
@@ -45,14 +52,43 @@ class Recent(Generic[K, V]):
             self._items.clear()
         self._items[key] = value
 
+    def clear(self) -> None:
+        """Forget everything."""
+        self._items.clear()
 
+
+_memories: list[Recent[Any, Any]] = []  # every Recent, forgotten when sharing ends
 _decoded: Recent[tuple[type[Message], bytes], Message] = Recent()
+#: The buses open in this process (on its event loop's thread, like everything here).
+_buses = 0
+
+
+def joined() -> None:
+    """A bus opened in this process."""
+    global _buses
+    _buses += 1
+
+
+def left() -> None:
+    """A bus of this process closed; with one or none left, nothing is remembered any more."""
+    global _buses
+    _buses = max(0, _buses - 1)
+    if _buses < 2:
+        for memory in _memories:
+            memory.clear()
+
+
+def shared() -> bool:
+    """Whether several buses of this process may hear the same payload (remembering pays)."""
+    return _buses > 1
 
 
 def decode(model: type[M], validate: Callable[[bytes], M], payload: bytes) -> M:
-    """``validate(payload)``, or the message it gave for an equal payload lately (this process's
-    memory, shared by all its buses). A payload that fails validation is not remembered: each
-    subscriber counts it as invalid."""
+    """``validate(payload)``, or, while the process has several buses, the message it gave for
+    an equal payload lately (this process's memory, shared by all its buses). A payload that
+    fails validation is not remembered: each subscriber counts it as invalid."""
+    if _buses < 2:
+        return validate(payload)
     key = (model, payload)
     found = _decoded.get(key)
     if found is not None:

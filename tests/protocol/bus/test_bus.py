@@ -18,6 +18,7 @@ from typing import Any, TypeVar, TypeVarTuple
 
 import pytest
 
+from protocol.bus import memo
 from protocol.bus.bus import Bus, BusStatistics, TopicStatistics
 from protocol.bus.transport import MemoryNetwork, MemoryTransport
 from protocol.codec import decode, encode
@@ -612,6 +613,33 @@ def test_subscribers_in_one_process_share_one_decoded_message() -> None:
         for bus in buses:
             await settle(bus)
             assert bus.statistics().total().invalid == 1
+
+    run(body())
+
+
+def test_a_bus_alone_in_its_process_remembers_no_decoded_message(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # Remembering pays only when several buses of the process hear one payload; alone, it only
+    # kept the last 512 messages alive (the delivery cost twice the decode). Counted from zero
+    # here: other tests may leave buses of their own open in this process.
+    monkeypatch.setattr(memo, "_buses", 0)
+
+    async def body() -> None:
+        net = MemoryNetwork()
+        alone = Bus(net.transport(), RUN, "robot-1")
+        assert not memo.shared()
+        payload = encode(ready(7))
+        validate = Ready.__pydantic_validator__.validate_json
+        first, second = (memo.decode(Ready, validate, payload) for _ in range(2))
+        assert first == second and first is not second
+        other = Bus(net.transport(), RUN, "robot-2")  # a container's second agent
+        assert memo.shared()
+        first, second = (memo.decode(Ready, validate, payload) for _ in range(2))
+        assert first is second
+        other.close()
+        assert not memo.shared()
+        assert memo.decode(Ready, validate, payload) is not first  # and it forgot
+        alone.close()
 
     run(body())
 
