@@ -17,6 +17,7 @@ remembered messages and their parts crowd the caches and the collector's older g
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Callable, Hashable
 from typing import Any, Generic, TypeVar
 
@@ -40,7 +41,7 @@ class Recent(Generic[K, V]):
     def __init__(self, size: int = SIZE) -> None:
         self._size = size
         self._items: dict[K, V] = {}
-        _memories.append(self)
+        _memories.add(self)
 
     def get(self, key: K) -> V | None:
         """The value remembered for ``key``, if any."""
@@ -57,7 +58,8 @@ class Recent(Generic[K, V]):
         self._items.clear()
 
 
-_memories: list[Recent[Any, Any]] = []  # every Recent, forgotten when sharing ends
+#: Every Recent (weakly: one dropped is gone), all forgotten when sharing ends.
+_memories: weakref.WeakSet[Recent[Any, Any]] = weakref.WeakSet()
 _decoded: Recent[tuple[type[Message], bytes], Message] = Recent()
 #: The buses open in this process (on its event loop's thread, like everything here).
 _buses = 0
