@@ -30,11 +30,12 @@ from world.scenarios import find_scenario
 SCENARIO = find_scenario("paper")
 
 
-def episode(tmp_path: Path, seed: int, plan: FaultPlan) -> tuple[int, dict[str, Any], Path]:
+def episode(tmp_path: Path, seed: int, plan: FaultPlan,
+            speed: str = "max") -> tuple[int, dict[str, Any], Path]:
     resolved = resolve(load_scenario(SCENARIO).model_copy(update={"seed": seed}))
     out = tmp_path / "run.mcap"
     options = EpisodeOptions(
-        scenario_path=SCENARIO, resolved=resolved, seed=seed, speed="max",
+        scenario_path=SCENARIO, resolved=resolved, seed=seed, speed=speed,
         run=f"recovery-{seed}", endpoint=free_loopback_endpoint(), out=out, json_output=True,
         plans=(plan,))
     code, summary = asyncio.run(run_episode(options, asyncio.Event()))
@@ -84,7 +85,14 @@ def test_a_frozen_leader_never_commands_in_its_old_term(tmp_path: Path) -> None:
 
 
 def test_a_recorder_killed_mid_run_leaves_a_split_log_with_one_gap(tmp_path: Path) -> None:
-    code, summary, out = episode(tmp_path, 10, FaultPlan("kill", "recorder", at_round=2))
+    # What happens while the recorder is down is not in the log, so its restart must end before
+    # the episode does. At --speed max a paper episode lasts about 2 s of wall time, and a
+    # restart (a new process: imports, a session, subscriptions) takes about 1 s on an idle
+    # machine; in one full run on a loaded one the log held the world's truths after the goal
+    # but not the leader's Done, which came while the recorder was still coming back. At 4x real
+    # time about 5 s are left after round 2.
+    code, summary, out = episode(tmp_path, 10, FaultPlan("kill", "recorder", at_round=2),
+                                 speed="4")
     strike = delivered(code, summary, out)
     logs = LogSet(out)
     assert len(logs.parts) == 2, logs.parts
