@@ -30,7 +30,7 @@ from agents.robot.navigate import nearest_target
 from agents.robot.params import Params, load_params
 from agents.robot.succession import Leadership
 from agents.robot.wander import Wander
-from agents.runtime.agent import Agent, AgentOptions, beat_period
+from agents.runtime.agent import Agent, AgentOptions
 from agents.runtime.lifetime import restarts
 from agents.runtime.periodic import every
 from protocol import messages as m
@@ -81,7 +81,7 @@ class RobotAgent(Agent):
                                      self._publish, clock,
                                      np.random.default_rng([options.seed, index, 1]))
         self.leadership.restarted = restarts() > 0
-        self.leadership.first_beat_wait = silence_timeout(beat_period(options), b.peer_timeout)
+        self.leadership.first_beat_wait = silence_timeout(self.heartbeat_period, b.peer_timeout)
 
     # --- lifecycle -----------------------------------------------------------------------------
 

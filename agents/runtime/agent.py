@@ -22,6 +22,7 @@ Exit codes: 0 when ``run`` returned or the process was asked to stop (SIGINT/SIG
 from __future__ import annotations
 
 import asyncio
+import functools
 import logging
 import os
 import signal
@@ -39,15 +40,12 @@ from protocol.liveness import BASE_PERIOD_S, heartbeat_period
 from protocol.messages import AgentParams, Heartbeat
 from protocol.topics import AGENT_PARAMS, HEARTBEAT
 
-__all__ = ["HEARTBEAT_PERIOD_S", "OTHER_AGENTS", "RUNS_DIR", "Agent", "AgentOptions", "Lifecycle",
-           "beat_period", "bus_info", "default_log", "live", "loop_factory", "open_transport",
-           "run_agent", "stop_on_signals", "team_of"]
+__all__ = ["OTHER_AGENTS", "RUNS_DIR", "Agent", "AgentOptions", "Lifecycle", "bus_info",
+           "default_log", "live", "loop_factory", "open_transport", "period_of_team", "run_agent",
+           "stop_on_signals", "team_of"]
 
 log = logging.getLogger(__name__)
 
-#: Wall-clock period of heartbeats in a small team (DESIGN: ~5 Hz); larger teams beat more
-#: slowly (:func:`beat_period`).
-HEARTBEAT_PERIOD_S = BASE_PERIOD_S
 #: The agents of a run besides its robots: world, vision, learner and recorder.
 OTHER_AGENTS = 4
 #: Where a run's files go unless ``--out`` says otherwise (relative to the working directory).
@@ -147,6 +145,16 @@ class Agent:
         """Set when the process has been asked to stop."""
         return self._stop
 
+    @functools.cached_property
+    def team(self) -> frozenset[str] | None:
+        """The run's robot ids (:func:`team_of`), read from the scenario once per agent."""
+        return team_of(self.options)
+
+    @functools.cached_property
+    def heartbeat_period(self) -> float:
+        """This agent's heartbeat period (:func:`period_of_team`)."""
+        return period_of_team(self.team)
+
 
 def team_of(options: AgentOptions) -> frozenset[str] | None:
     """The run's robot ids, from the scenario's robot count (None without a scenario)."""
@@ -158,17 +166,15 @@ def team_of(options: AgentOptions) -> frozenset[str] | None:
     return frozenset(f"robot-{i}" for i in range(1, count + 1))
 
 
-def beat_period(options: AgentOptions) -> float:
-    """The heartbeat period of an agent of this run: the base one without a scenario (a probe,
-    a tool), else the one of a run of its team and the other agents."""
-    team = team_of(options)
-    return HEARTBEAT_PERIOD_S if team is None else heartbeat_period(len(team) + OTHER_AGENTS)
+def period_of_team(team: frozenset[str] | None) -> float:
+    """The heartbeat period of an agent of a run with ``team``: the base one without a team (a
+    probe, a tool), else the one of a run of the team and the other agents."""
+    return BASE_PERIOD_S if team is None else heartbeat_period(len(team) + OTHER_AGENTS)
 
 
-def _guard(options: AgentOptions) -> Guard | None:
+def _guard(team: frozenset[str] | None) -> Guard | None:
     """The refusal rules of an agent of a run with a team (it has the run's scenario); an agent
     started without one (a probe, a tool) does not know who owns what, so it has none."""
-    team = team_of(options)
     return Guard(team) if team is not None else None
 
 
@@ -186,7 +192,7 @@ def bus_info(bus: Bus) -> dict[str, str | int | float | bool | None]:
 
 
 async def _heartbeat(agent: Agent, bus: Bus) -> None:
-    period = beat_period(agent.options)
+    period = agent.heartbeat_period
 
     def beat() -> None:
         bus.publish(HEARTBEAT, Heartbeat(agent=agent.id, kind=agent.kind, state=agent.state,
@@ -289,7 +295,7 @@ async def live(agent: Agent, failure: asyncio.Future[BaseException],
             transport = await open_transport(agent.options.transport)
         agent._bus = Bus(transport, agent.options.run, agent.id,
                          on_error=lambda exc: _fail(failure, exc),
-                         guard=_guard(agent.options))
+                         guard=_guard(agent.team))
         await agent.setup()
         # Before the token: whoever waits for the token (a recorder started first) has it;
         # and again when a recorder appears, as one started (or restarted) after this agent

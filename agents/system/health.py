@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import asyncio
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from protocol import messages as m
@@ -45,10 +46,13 @@ class Detection:
 class HealthWatch:
     """Tokens and heartbeats of every agent of the run; see the module docstring."""
 
-    def __init__(self, bus: Bus, timeout: float = HEARTBEAT_TIMEOUT_S) -> None:
+    def __init__(self, bus: Bus, timeout: float = HEARTBEAT_TIMEOUT_S,
+                 clock: Callable[[], float] = time.time) -> None:
+        """``clock``: the wall clock that stamps heartbeats and detections."""
         self.detections: list[Detection] = []
         self._bus = bus
         self._timeout = timeout
+        self._clock = clock
         self._heard: dict[str, float] = {}
         self._timeouts: dict[str, float] = {}
         self._silent: set[str] = set()
@@ -72,7 +76,7 @@ class HealthWatch:
                      and agent in (d.agent, "router")), None)
 
     def _on_heartbeat(self, msg: m.Heartbeat) -> None:
-        self._heard[msg.agent] = time.time()
+        self._heard[msg.agent] = self._clock()
         self._timeouts[msg.agent] = silence_timeout(msg.period, self._timeout)
         self._silent.discard(msg.agent)
 
@@ -83,7 +87,7 @@ class HealthWatch:
 
     async def _check(self) -> None:
         while True:
-            self.check_silence(time.time())
+            self.check_silence(self._clock())
             await asyncio.sleep(CHECK_PERIOD_S)  # a periodic check is the detector itself
 
     def check_silence(self, now: float) -> None:
@@ -95,4 +99,4 @@ class HealthWatch:
                 self._detect(agent, "silent", now)
 
     def _detect(self, agent: str, how: str, now: float | None = None) -> None:
-        self.detections.append(Detection(time.time() if now is None else now, agent, how))
+        self.detections.append(Detection(self._clock() if now is None else now, agent, how))

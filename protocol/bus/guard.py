@@ -179,13 +179,18 @@ def _huge(msg: m.Message) -> str | None:
     if isinstance(msg, m.Heartbeat):
         return None  # its info is free-form for the log (a recorder's byte count is large)
     if not shared():  # one bus in the process: nobody else judges this message
-        return _too_big([(k, v) for k, v in reversed(msg.__dict__.items()) if k != "header"])
+        return _too_big_fields(msg)
     seen = _judged.get(id(msg))
     if seen is not None and seen[0] is msg:
         return seen[1]
-    why = _too_big([(k, v) for k, v in reversed(msg.__dict__.items()) if k != "header"])
+    why = _too_big_fields(msg)
     _judged.put(id(msg), (msg, why))
     return why
+
+
+def _too_big_fields(msg: m.Message) -> str | None:
+    """:func:`_too_big` over every field of ``msg`` but its header."""
+    return _too_big([(k, v) for k, v in reversed(msg.__dict__.items()) if k != "header"])
 
 
 def _too_big(todo: list[tuple[str, object]]) -> str | None:

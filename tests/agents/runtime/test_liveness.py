@@ -5,13 +5,12 @@ run announces the period of its run's size."""
 from __future__ import annotations
 
 import asyncio
-import time
 
 import pytest
 from pydantic import ValidationError
 
 from agents.robot.team import Team
-from agents.runtime.agent import OTHER_AGENTS, AgentOptions, beat_period
+from agents.runtime.agent import OTHER_AGENTS, Agent, AgentOptions
 from agents.system.health import HealthWatch
 from protocol import messages as m
 from protocol import topics as t
@@ -74,8 +73,8 @@ def test_every_agent_of_a_run_announces_its_run_size(name: str) -> None:
     robots = load_scenario(path).robots.count
     for kind, agent in (("robot", "robot-1"), ("world", "world"), ("learner", "learner")):
         options = AgentOptions(kind=kind, id=agent, scenario=path)
-        assert beat_period(options) == heartbeat_period(robots + OTHER_AGENTS)
-    assert beat_period(AgentOptions(kind="probe", id="probe")) == BASE_PERIOD_S
+        assert Agent(options).heartbeat_period == heartbeat_period(robots + OTHER_AGENTS)
+    assert Agent(AgentOptions(kind="probe", id="probe")).heartbeat_period == BASE_PERIOD_S
 
 
 class Clock:
@@ -115,12 +114,12 @@ async def turns(n: int = 5) -> None:
 
 def test_the_supervisor_times_each_agent_by_its_own_period() -> None:
     async def body() -> None:
-        net = MemoryNetwork()
-        watch = HealthWatch(Bus(MemoryTransport(net), "r", "supervisor"))
+        net, clock = MemoryNetwork(), Clock()
+        watch = HealthWatch(Bus(MemoryTransport(net), "r", "supervisor"), clock=clock)
         watch.start()
         watch.stop()  # the test checks at times of its own, not on the watch's timer
         sender = Bus(MemoryTransport(net), "r", "robot-1")
-        heard = time.time()
+        heard = clock.now
         sender.publish(t.HEARTBEAT, beat("robot-1", BASE_PERIOD_S), id="robot-1")
         sender.publish(t.HEARTBEAT, beat("robot-2", 0.56), id="robot-2")
         await turns()
