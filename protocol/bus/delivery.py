@@ -25,6 +25,8 @@ from collections.abc import Awaitable, Callable
 from types import CoroutineType
 from typing import Generic, TypeVar
 
+from protocol.wakeups import call_on_grid
+
 __all__ = ["BatchDelivery", "BatchHandler", "Counters", "Delivery", "Inbox", "ItemHandler"]
 
 V = TypeVar("V")
@@ -124,7 +126,7 @@ class Delivery(Generic[V]):
         if in_task:
             self._task = spawn(self._pump(None, []))
         if poll > 0.0:
-            self._timer = loop.call_later(poll, self._poll)
+            self._timer = call_on_grid(loop, poll, self._poll)
 
     def stop(self) -> None:
         """Deliver nothing more (idempotent); cancels the task and the poll."""
@@ -137,7 +139,8 @@ class Delivery(Generic[V]):
     def _poll(self) -> None:
         if self._stopped:
             return
-        self._timer = self._loop.call_later(self._poll_every, self._poll)
+        # On the grid: it shares its wake-up with the process's other timers of its period.
+        self._timer = call_on_grid(self._loop, self._poll_every, self._poll)
         self._wake()
 
     def _wake(self) -> None:

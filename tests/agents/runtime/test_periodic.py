@@ -4,6 +4,7 @@ again, ends its wait when stopped, runs until cancelled without one, and lets a 
 from __future__ import annotations
 
 import asyncio
+import math
 from collections.abc import Coroutine
 from typing import Any
 
@@ -79,3 +80,34 @@ def test_a_failing_action_ends_the_loop_with_its_error() -> None:
 
     with pytest.raises(RuntimeError, match="timer broke"):
         run(every(0.001, act, asyncio.Event()))
+
+
+def test_its_ticks_are_set_on_the_grid_so_equal_periods_share_a_wake_up() -> None:
+    """Each wait is a ``call_at`` of the grid point after now: two loops of one period started
+    at different times ask for the same deadlines (one wake-up for both, not two)."""
+    async def main() -> list[tuple[float, float]]:
+        loop = asyncio.get_running_loop()
+        asked: list[tuple[float, float]] = []
+        call_at = loop.call_at
+
+        def recording(when: float, callback: Any, *args: Any) -> asyncio.TimerHandle:
+            asked.append((loop.time(), when))
+            return call_at(when, callback, *args)
+
+        setattr(loop, "call_at", recording)  # noqa: B010  (a method replaced, for the test)
+        stop, calls = asyncio.Event(), [0]
+
+        def act() -> None:
+            calls[0] += 1
+            if calls[0] == 4:
+                stop.set()
+
+        await every(0.002, act, stop)
+        return asked
+
+    asked = run(main())
+    assert len(asked) == 3  # a wait after each of the first three actions
+    for now, when in asked:
+        # A point of the grid (the time read here is a hair after the one it was set from).
+        assert math.isclose(when / 0.002, round(when / 0.002), abs_tol=1e-6)
+        assert now - 0.002 < when <= now + 1.5 * 0.002
