@@ -35,6 +35,7 @@ from agents.runtime.lifetime import restarts
 from agents.runtime.periodic import every
 from protocol import messages as m
 from protocol import topics as t
+from protocol.bus import Subscription
 from protocol.liveness import silence_timeout
 
 __all__ = ["LEAD_PREFIX", "RobotAgent", "RobotMode", "robot_index"]
@@ -82,6 +83,7 @@ class RobotAgent(Agent):
                                      np.random.default_rng([options.seed, index, 1]))
         self.leadership.restarted = restarts() > 0
         self.leadership.first_beat_wait = silence_timeout(self.heartbeat_period, b.peer_timeout)
+        self._vision: Subscription | None = None  # vision/state, set up in setup()
 
     # --- lifecycle -----------------------------------------------------------------------------
 
@@ -89,7 +91,8 @@ class RobotAgent(Agent):
         """Subscribe to everything a robot listens to."""
         bus, lead, then = self.bus, self.leadership, self._then_update
         bus.subscribe(t.SENSE, self.on_sense, id=self.id)
-        bus.subscribe(t.WORLD_STATE, then(self.on_world_state))
+        self._vision = bus.subscribe(t.WORLD_STATE, then(self.on_world_state),
+                                     poll=self.params.behaviour.vision_poll)
         bus.subscribe(t.GOAL, then(self.on_goal))
         bus.subscribe(t.BOX_FOUND, then(self.on_box_found))
         bus.subscribe(t.LEADER, then(self.on_leader))
@@ -132,6 +135,8 @@ class RobotAgent(Agent):
 
     def on_sense(self, sense: m.Sense) -> None:
         """Answer this tick with exactly one Drive or Push (a zero Drive if deciding fails)."""
+        if self._vision is not None:
+            self._vision.drain()  # vision's estimate of the last tick first, in this wake-up
         self.beliefs.on_sense(sense)
         self.bus.sim_time = self.beliefs.sim_time
         try:

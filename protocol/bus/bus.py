@@ -101,6 +101,12 @@ class Subscription:
         self._on_close = on_close
         self._closed = False
 
+    def drain(self) -> None:
+        """Deliver what has arrived now, not at the next poll (for a subscription with
+        ``poll``; on any other, whatever a wake-up is still to deliver). On the loop's thread."""
+        if not self._closed:
+            self._delivery.drain()
+
     def close(self) -> None:
         """Undeclare from the transport and stop delivering (idempotent)."""
         # zenoh raises on a second undeclare, so idempotence has to live here.
@@ -230,9 +236,12 @@ class Bus:
         ``poll`` > 0 is for traffic that may wait that long (wall seconds), such as heartbeats:
         zenoh's thread only queues each message, and the loop takes the queue every ``poll``
         seconds instead of being woken for it. Every message is still decoded, judged and
-        delivered in order, at most ``poll`` later. Heartbeats from many agents arrive spread
-        out, nearly each one a wake-up of its own, and those cost far more than decoding them:
-        with 24 robots, the heartbeats of 28 agents were 40% of each robot's CPU.
+        delivered in order, at most ``poll`` later. Heartbeats from many agents, each a
+        wake-up of its own, cost far more than decoding them: with 24 robots, the heartbeats
+        of 28 agents were 40% of each robot's CPU. The poll's timer sits on the grid of
+        :mod:`protocol.wakeups`, sharing its wake-up with the agent's other timers of its period;
+        :meth:`Subscription.drain` delivers what waits at once, when something else woke the
+        loop anyway.
         """
         keyexpr = topic.key(self.run, id) if id is not None else topic.pattern(self.run)
         model = topic.model

@@ -136,6 +136,11 @@ class Delivery(Generic[V]):
         if self._timer is not None:
             self._timer.cancel()
 
+    def drain(self) -> None:
+        """Deliver what the inbox holds now, as a wake-up would (a polled subscription's owner
+        reads it when something else woke the loop anyway)."""
+        self._wake()
+
     def _poll(self) -> None:
         if self._stopped:
             return
@@ -207,6 +212,10 @@ class BatchDelivery(Generic[V]):
     def stop(self) -> None:
         """Deliver nothing more (idempotent)."""
         self._stopped = True
+
+    def drain(self) -> None:
+        """Deliver what the inbox holds now, as a wake-up would."""
+        self._wake()
 
     def _wake(self) -> None:
         if self._stopped:

@@ -694,3 +694,23 @@ def test_a_polled_subscriptions_timer_sits_on_the_grid_of_its_period() -> None:
         assert math.isclose(when / 0.005, round(when / 0.005), abs_tol=1e-6)
         assert now - 0.005 < when <= now + 1.5 * 0.005
 
+
+def test_draining_a_polled_subscription_delivers_what_waits_at_once_in_order() -> None:
+    # The robot reads vision's WorldState when a Sense has woken it anyway, not an hour later.
+    async def body() -> tuple[list[int], list[int]]:
+        _net, alice, bob = pair()
+        polled = Collector()
+        sub = bob.subscribe(COMMAND, polled, poll=3600.0)
+        for k in range(3):
+            alice.publish(COMMAND, Command(term=1, round=k, assignments=[]))
+        await settle(bob)
+        before = [c.round for c in polled.items]
+        sub.drain()
+        after = [c.round for c in polled.items]
+        sub.close()
+        sub.drain()  # a closed subscription has nothing more to deliver, and says nothing
+        return before, after
+
+    before, after = run(body())
+    assert before == []
+    assert after == [0, 1, 2]
