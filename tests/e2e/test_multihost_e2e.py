@@ -221,8 +221,13 @@ def test_three_hosts_reach_the_goal_under_mtls_and_acl_through_a_cut_link(
         finally:
             network.set_link("team", up=True)
         deadline = time.monotonic() + EPISODE_TIMEOUT_S
-        for share in shares.values():
-            share.proc.wait(max(1.0, deadline - time.monotonic()))
+        for host, share in shares.items():
+            try:
+                share.proc.wait(max(1.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                # Which host hung, and what every host said last: what the next look needs.
+                pytest.fail(f"host {host} had not ended {EPISODE_TIMEOUT_S:g} s after the cut\n"
+                            + "\n".join(f"{h}:\n{s.tail()}" for h, s in shares.items()))
         codes = {h: s.proc.returncode for h, s in shares.items()}
         assert codes == dict.fromkeys(HOSTS, 0), (
             f"exit codes {codes}\n" + "\n".join(f"{h}:\n{s.tail()}" for h, s in shares.items()))
