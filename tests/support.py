@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import math
 import os
 import signal
 import subprocess
@@ -201,3 +202,26 @@ class Collector:
             self._changed.clear()
             await self._changed.wait()
         return self.items
+
+
+def record_call_at(loop: asyncio.AbstractEventLoop) -> list[tuple[float, float]]:
+    """Make ``loop.call_at`` also note ``(loop.time(), when)`` of every call, in the list
+    returned (for tests of where timers are set; the loop's own method still schedules)."""
+    asked: list[tuple[float, float]] = []
+    call_at = loop.call_at
+
+    def recording(when: float, callback: Any, *args: Any) -> asyncio.TimerHandle:
+        asked.append((loop.time(), when))
+        return call_at(when, callback, *args)
+
+    setattr(loop, "call_at", recording)  # noqa: B010  (a method replaced, for the test)
+    return asked
+
+
+def assert_on_grid(asked: list[tuple[float, float]], period: float) -> None:
+    """Every deadline in ``asked`` is a point of ``period``'s grid, at most one and a half
+    periods after the time it was asked at (read a hair after the one it was set from)."""
+    assert asked
+    for now, when in asked:
+        assert math.isclose(when / period, round(when / period), abs_tol=1e-6)
+        assert now - period < when <= now + 1.5 * period

@@ -81,8 +81,8 @@ class BehaviourParams:
     heartbeat_poll: float = 0.1
     #: Wall seconds vision's ``WorldState`` may wait in the robot's inbox when no ``Sense``
     #: comes (a paused or dead world); otherwise each ``Sense`` reads it first. It comes once a
-    #: tick, like the ``Sense``, but apart from it: woken for both, a robot of 24 spent about a
-    #: third of its loop's wake-ups, which cost more than their work, on vision.
+    #: tick, like the ``Sense``, but apart from it: woken for both, a robot was woken twice a
+    #: tick, and on this VM a wake-up costs more than the work it brings.
     vision_poll: float = 0.1
     #: A gap this long between this robot's own wall ticks (0.1 s apart) means *it* was frozen
     #: (SIGSTOP, a stalled loop): the time is not held against the others, whose messages

@@ -12,7 +12,7 @@ import asyncio
 import contextlib
 from collections.abc import Callable
 
-from protocol.wakeups import next_on_grid
+from protocol.wakeups import call_on_grid
 
 __all__ = ["every"]
 
@@ -44,7 +44,7 @@ async def every(period: float, action: Callable[[], object],
                 break  # the action stopped it: no wait, no further tick
             waiter: asyncio.Future[None] = loop.create_future()
             waiting[:] = [waiter]
-            timer = loop.call_at(next_on_grid(loop.time(), period), wake)
+            timer = call_on_grid(loop, period, wake)
             try:
                 await waiter  # a timer's period, not synchronisation
             finally:

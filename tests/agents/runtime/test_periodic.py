@@ -4,13 +4,13 @@ again, ends its wait when stopped, runs until cancelled without one, and lets a 
 from __future__ import annotations
 
 import asyncio
-import math
 from collections.abc import Coroutine
 from typing import Any
 
 import pytest
 
 from agents.runtime.periodic import every
+from tests.support import assert_on_grid, record_call_at
 
 DEADLINE_S = 60.0  # a hang guard only: every test finishes on an event long before it
 
@@ -83,18 +83,10 @@ def test_a_failing_action_ends_the_loop_with_its_error() -> None:
 
 
 def test_its_ticks_are_set_on_the_grid_so_equal_periods_share_a_wake_up() -> None:
-    """Each wait is a ``call_at`` of the grid point after now: two loops of one period started
-    at different times ask for the same deadlines (one wake-up for both, not two)."""
+    """Each wait is a ``call_at`` of a point of the period's grid, not a period after the last
+    firing: so any two timers of one period, started whenever, ask for the same deadlines."""
     async def main() -> list[tuple[float, float]]:
-        loop = asyncio.get_running_loop()
-        asked: list[tuple[float, float]] = []
-        call_at = loop.call_at
-
-        def recording(when: float, callback: Any, *args: Any) -> asyncio.TimerHandle:
-            asked.append((loop.time(), when))
-            return call_at(when, callback, *args)
-
-        setattr(loop, "call_at", recording)  # noqa: B010  (a method replaced, for the test)
+        asked = record_call_at(asyncio.get_running_loop())
         stop, calls = asyncio.Event(), [0]
 
         def act() -> None:
@@ -107,7 +99,4 @@ def test_its_ticks_are_set_on_the_grid_so_equal_periods_share_a_wake_up() -> Non
 
     asked = run(main())
     assert len(asked) == 3  # a wait after each of the first three actions
-    for now, when in asked:
-        # A point of the grid (the time read here is a hair after the one it was set from).
-        assert math.isclose(when / 0.002, round(when / 0.002), abs_tol=1e-6)
-        assert now - 0.002 < when <= now + 1.5 * 0.002
+    assert_on_grid(asked, 0.002)

@@ -24,7 +24,7 @@ from protocol.bus.transport import MemoryNetwork, MemoryTransport
 from protocol.codec import decode, encode
 from protocol.messages import Command, Drive, Header, Heartbeat, Ready
 from protocol.topics import COMMAND, DRIVE, HEARTBEAT, READY
-from tests.support import Collector
+from tests.support import Collector, assert_on_grid, record_call_at
 
 RUN = "unit"
 DEADLINE_S = 10.0
@@ -667,32 +667,18 @@ def test_a_polled_subscription_never_wakes_the_loop_but_is_emptied_on_its_timer(
 def test_a_polled_subscriptions_timer_sits_on_the_grid_of_its_period() -> None:
     # So that it shares the wake-up of the agent's other timers of that period (a robot's
     # heartbeat poll and its wall-clock checks, both every 0.1 s): each deadline asked for is
-    # the grid point after now, not merely a period after the last firing.
+    # a point of the grid, not merely a period after the last firing.
     async def body() -> list[tuple[float, float]]:
         _net, alice, bob = pair()
-        loop = asyncio.get_running_loop()
-        asked: list[tuple[float, float]] = []
-        call_at = loop.call_at
-
-        def recording(when: float, callback: Any, *args: Any) -> asyncio.TimerHandle:
-            asked.append((loop.time(), when))
-            return call_at(when, callback, *args)
-
-        setattr(loop, "call_at", recording)  # noqa: B010  (a method replaced, for the test)
+        asked = record_call_at(asyncio.get_running_loop())
         polled = Collector()
         bob.subscribe(COMMAND, polled, poll=0.005)
         for k in range(2):
             alice.publish(COMMAND, Command(term=1, round=k, assignments=[]))
         await polled.until(2)
-        setattr(loop, "call_at", call_at)  # noqa: B010
         return asked
 
-    asked = run(body())
-    assert asked  # the first poll, and one more per firing
-    for now, when in asked:
-        # A point of the grid (the time read here is a hair after the one it was set from).
-        assert math.isclose(when / 0.005, round(when / 0.005), abs_tol=1e-6)
-        assert now - 0.005 < when <= now + 1.5 * 0.005
+    assert_on_grid(run(body()), 0.005)  # the first poll, and one more per firing
 
 
 def test_draining_a_polled_subscription_delivers_what_waits_at_once_in_order() -> None:
