@@ -340,6 +340,12 @@ class Advice(Message):
     temperature: Annotated[float, Field(gt=0.0, allow_inf_nan=False)] = 1.0
     #: The learner's mode (``boxpush run --strategy``): hybrid arbitrates, ga/rl are fixed.
     strategy: Literal["hybrid", "ga", "rl"] = "hybrid"
+    #: The longest push the learner advises for this round (sim s; it learns how long pushes
+    #: pay). The leader bounds it and still times its approach to the goal; None: its own.
+    push_length: Annotated[float, Field(gt=0.0, le=60.0, allow_inf_nan=False)] | None = None
+    #: The fraction of what is left that a push near the goal should cover (the learner learns
+    #: it with the push length); None: the leader's own.
+    approach: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] | None = None
 
 
 class Command(Message):
@@ -395,6 +401,10 @@ class Experience(Message):
     #: Contact points (betas) of the learner's advice that the leader found unreachable this
     #: round (it then planned the round itself): the learner learns to stand further off.
     rejected: list[Annotated[float, Field(ge=0.0, lt=1.0)]] = Field(default_factory=list)
+    #: Sim seconds from the start of the first round since the leader's last Experience (the
+    #: rounds that failed in between count) to the box's measurement: what the round cost, for
+    #: the learner's choice of push length. None: not said.
+    round_time: NonNegative | None = None
 
 
 class KnowledgeSnapshot(Message):

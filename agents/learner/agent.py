@@ -59,6 +59,7 @@ from agents.learner.decide import (
 from agents.learner.dynamics import ExpectedResponse, PushResponse
 from agents.learner.params import LearnerParams, flat_params, with_overrides
 from agents.learner.pending import Pending, load_pending, save_pending
+from agents.learner.pushlength import push_context, way_left
 from agents.learner.saver import BackgroundSaver
 from agents.runtime.agent import Agent, AgentOptions, default_log
 from protocol import messages as m
@@ -121,6 +122,8 @@ def advice_message(d: Decision) -> m.Advice:
         alpha=d.alpha, state=d.state_bin, ga=ga, rl=rl, p_ga=arb.p_ga, p_rl=arb.p_rl,
         choice=arb.choice, assignments=_assignments(d.assignments),
         arbitration=arbitration_fields(d), temperature=arb.temperature, strategy=d.strategy,
+        push_length=None if d.push is None else d.push.length,
+        approach=None if d.push is None else d.push.approach,
     )
 
 
@@ -138,6 +141,11 @@ def arbitration_fields(d: Decision) -> dict[str, float]:
         out[f"{name}_count"], out[f"{name}_mean"] = float(record.count), record.mean
     if d.action is not None:
         out["action"] = float(d.action)
+    if d.push is not None:  # the push length's choice: its context, arm and record
+        out |= {"push_context": float(d.push.context), "push_arm": float(d.push.arm),
+                "push_visits": float(d.push.visits), "push_explored": float(d.push.explored)}
+        if d.push.value is not None:  # the expected sim s to the goal, once trusted
+            out["push_time_to_goal"] = d.push.value
     return out
 
 
@@ -314,7 +322,9 @@ class LearnerAgent(Agent):
     def _remember(self, req: m.StrategyRequest, decision: Decision) -> None:
         self._decisions[(req.term, req.round)] = Pending(
             req, (decision.subgoal[0], decision.subgoal[1]), decision.state_bin, decision.action,
-            tuple(decision.ga.genes), decision.arbitration.estimate, decision.choice)
+            tuple(decision.ga.genes), decision.arbitration.estimate, decision.choice,
+            None if decision.push is None else decision.push.context,
+            None if decision.push is None else decision.push.arm)
         while len(self._decisions) > REMEMBERED_DECISIONS:
             self._decisions.popitem(last=False)
         save_pending(self._decisions, self.kb_path)  # before the Advice leaves
@@ -383,7 +393,9 @@ class LearnerAgent(Agent):
         # same goal unless it changed), so its bin is taken against the planner's next subgoal.
         next_state = replace(state, box=after, goal=(exp.goal.x, exp.goal.y),
                              goal_theta=exp.goal.theta)
-        reached = math.dist(after[:2], (exp.goal.x, exp.goal.y)) <= s.goal.tolerance
+        goal = (exp.goal.x, exp.goal.y)
+        reached = math.dist(after[:2], goal) <= s.goal.tolerance
+        next_target = situate(next_state, self.params)
         pushes = [(a.theta, a.beta, a.force) for a in exp.assignments]
         obs = PushResponse.from_round(pushes, (s.box.size[0], s.box.size[1]), before, after,
                                      exp.duration or 1.0, self.params.push_cone) \
@@ -395,9 +407,14 @@ class LearnerAgent(Agent):
         chosen: Source = "rl" if exp.source == "rl" else "ga"
         return RoundReport(
             state_bin=pending.state_bin, action=pending.action, chosen=chosen, reward=r,
-            next_state_bin=situate(next_state, self.params)[2], done=reached, observation=obs,
+            next_state_bin=next_target[2], done=reached, observation=obs,
             genes=pending.genes if chosen == "ga" else (),
-            estimate=pending.estimate,
+            estimate=pending.estimate, push_context=pending.push_context,
+            push_arm=pending.push_arm, round_time=exp.round_time, push_time=exp.duration,
+            push_next=push_context(after, goal, exp.goal.theta, next_target[0],
+                                   self.params.push),
+            goal_distances=(way_left(before[:2], target, goal),
+                            way_left(after[:2], next_target[0], goal)),
         )
 
 

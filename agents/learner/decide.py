@@ -14,7 +14,8 @@ re-exports their public names, so callers import from one place.
 has barely moved) asks for something else: the GA runs unseeded by the last good strategy and
 without the current contacts on a fresh random stream, and the RL takes its next-best action.
 ``TaskState.unreached`` (contacts robots could not get to since the box last moved) are left out of
-both proposals' usable contacts (:func:`agents.learner.reach.leave_out`).
+both proposals' usable contacts (:func:`agents.learner.reach.leave_out`). Every decision also
+advises the round's longest push (:mod:`agents.learner.pushlength`, stream 2), in every mode.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from agents.learner.knowledge import KnowledgeBase
 from agents.learner.learning import learn, learn_failure, learn_rejection, stood
 from agents.learner.params import LearnerParams
 from agents.learner.proposals import catalogued, ga_proposal, rl_proposal, seeds, situate
+from agents.learner.pushlength import PushLengthChoice, choose, push_context
 from agents.learner.reach import leave_out, usable_codes
 from agents.learner.task import (
     STRATEGIES,
@@ -64,8 +66,9 @@ def decide(state: TaskState, kb: KnowledgeBase, params: LearnerParams, seed: int
     kb.check(params)
     require(seed >= 0, "seed must be >= 0")
     require(strategy in STRATEGIES, f"strategy must be one of {', '.join(STRATEGIES)}")
-    rng_ga, rng_pick = (np.random.default_rng([seed, state.term, state.round, k, state.stagnant])
-                        for k in (0, 1))
+    rng_ga, rng_pick, rng_push = (
+        np.random.default_rng([seed, state.term, state.round, k, state.stagnant])
+        for k in (0, 1, 2))
     target, alpha, s = situate(state, params)
     usable = usable_codes(state.box, state.box_size, state.robot_radius, state.arena,
                           state.obstacles, params.reach.stand_margin + kb.wall_margin,
@@ -88,4 +91,19 @@ def decide(state: TaskState, kb: KnowledgeBase, params: LearnerParams, seed: int
         action = catalogued(state, params, ga_prop.genes) if whole else None
         chosen = ga_prop.assignments
     return Decision(state.term, state.round, seed, target, alpha, s, ga_prop, rl_prop, arb,
-                    action, chosen, strategy, int(usable.sum()))
+                    action, chosen, strategy, int(usable.sum()),
+                    push_length(state, kb, params, target, rng_push))
+
+
+def push_length(state: TaskState, kb: KnowledgeBase, params: LearnerParams,
+                target: tuple[float, float], rng: np.random.Generator) -> PushLengthChoice:
+    """The longest push to advise this round (pushlength.py); round an obstacle or while
+    turning the box, the leader's own unless ``PushLengthParams.detours``/``turning``."""
+    p = params.push
+    context = push_context(state.box, state.goal, state.goal_theta, target, p)
+    if (target != state.goal and not p.detours) or (
+            context % (len(p.turn_bands) + 1) and not p.turning):
+        length, approach = p.arms[0]
+        return PushLengthChoice(context, 0, length, approach, False, None,
+                                int(kb.push_stats(params).counts[context, 0]))
+    return choose(kb.push_stats(params), context, p, rng)

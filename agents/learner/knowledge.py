@@ -2,7 +2,8 @@
 
 Holds the Q-table and visit counts, the dynamic model, the arbitrator's records, the last GA
 formation that paid off in each state (the GA's seed), where the robots stand now (the last
-round's contacts), the wall margin learned from the leader's rejections, metadata (format
+round's contacts), the wall margin learned from the leader's rejections, the push lengths'
+rewards per context (pushlength.py), metadata (format
 version, table shape, rounds learned) and the ids (``term/round``)
 of every experience of the current episode taken in, learned from or not: a restarted learner
 takes each missed experience in exactly once, and ``boxpush check`` proves from the log that none
@@ -35,6 +36,7 @@ from numpy.typing import NDArray
 from agents.learner.arbitrator import ArbiterStats
 from agents.learner.dynamics import DynamicModel
 from agents.learner.params import LearnerParams, to_jsonable
+from agents.learner.pushlength import PushLengthStats
 
 __all__ = ["DIR_FSYNC_FAILURES", "FORMAT_VERSION", "KnowledgeBase", "KnowledgeError",
            "experience_id", "load", "save", "to_text", "write_atomic"]
@@ -79,6 +81,9 @@ class KnowledgeBase:
     #: where the robots stand now: the contacts (β) of the last round taken in, this episode
     #: (a walk to new ones costs a round time: formation.py)
     formation: tuple[float, ...] = ()
+    #: per context and push length, rounds advised and their reward per second of round;
+    #: None: nothing learned yet (a file written before it existed, too)
+    push_lengths: PushLengthStats | None = None
 
     def __post_init__(self) -> None:
         if self.q.ndim != 2 or self.q.shape != self.visits.shape:
@@ -92,7 +97,8 @@ class KnowledgeBase:
         p = params or LearnerParams()
         shape = (p.q.n_bins, p.q.n_actions)
         return cls(np.zeros(shape), np.zeros(shape, dtype=np.int64),
-                   DynamicModel.prior(p.dynamics), ArbiterStats())
+                   DynamicModel.prior(p.dynamics), ArbiterStats(),
+                   push_lengths=PushLengthStats.fresh(p.push))
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -105,6 +111,16 @@ class KnowledgeBase:
         if self.shape != want:
             raise KnowledgeError(f"{source}: Q-table is {self.shape[0]} bins x {self.shape[1]} "
                                  f"actions but the parameters want {want[0]} x {want[1]}")
+        pl = self.push_lengths
+        arms = (params.push.contexts, len(params.push.arms))
+        if pl is not None and pl.shape != arms:
+            raise KnowledgeError(f"{source}: push lengths are {pl.shape[0]} contexts x "
+                                 f"{pl.shape[1]} arms but the parameters want "
+                                 f"{arms[0]} x {arms[1]}")
+
+    def push_stats(self, params: LearnerParams) -> PushLengthStats:
+        """The push lengths' records (fresh ones when none were kept)."""
+        return self.push_lengths or PushLengthStats.fresh(params.push)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-able data (the file's content)."""
@@ -114,7 +130,9 @@ class KnowledgeBase:
                 "elites": {str(k): list(v) for k, v in sorted(self.elites.items())},
                 "wall_margin": self.wall_margin, "episodes": self.episodes,
                 "episode": self.episode, "experiences": list(self.experiences),
-                "formation": list(self.formation)}
+                "formation": list(self.formation),
+                "push_lengths": None if self.push_lengths is None
+                else self.push_lengths.to_dict()}
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], source: str = "knowledge base") -> KnowledgeBase:
@@ -144,11 +162,14 @@ class KnowledgeBase:
             formation = tuple(float(b) for b in data.get("formation", ()))
             if not all(0.0 <= b < 1.0 for b in formation):
                 raise ValueError("a formation's contacts must be in [0, 1)")
+            raw_lengths = data.get("push_lengths")
+            push_lengths = None if raw_lengths is None else PushLengthStats.from_dict(
+                raw_lengths)
             kb = cls(q, visits, DynamicModel.from_dict(data["dynamics"]),
                      ArbiterStats.from_dict(data["arbiter"]), int(data["rounds"]),
                      elites=elites, wall_margin=margin, episodes=int(data.get("episodes", 0)),
                      experiences=tuple(taken), episode=str(data.get("episode", "")),
-                     formation=formation)
+                     formation=formation, push_lengths=push_lengths)
         except (KeyError, TypeError, ValueError) as exc:
             what = f"missing key {exc}" if isinstance(exc, KeyError) else str(exc)
             raise KnowledgeError(f"{source}: malformed knowledge base: {what}") from exc

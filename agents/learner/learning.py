@@ -5,6 +5,8 @@ formation *is* a catalogue action (``RoundReport.action`` is None otherwise). GA
 dynamic model and the arbitrator, and a GA formation that gained ground becomes the seed of the
 next GA run in that state (``KnowledgeBase.elites``). A round that never pushed
 (:func:`learn_failure`) counts against the arbitrator's record of the source that chose it.
+The push length advised learns the
+round's times and where it left the box (:mod:`agents.learner.pushlength`).
 Each function returns a new knowledge base.
 
 Rewards are learned **per second of push** (:func:`push_rate`): the paper's r = D_{i-1} - D_i
@@ -25,6 +27,7 @@ from agents.learner import qlearning
 from agents.learner.arbitrator import Source
 from agents.learner.knowledge import KnowledgeBase
 from agents.learner.params import LearnerParams
+from agents.learner.pushlength import PushLengthStats
 from agents.learner.task import RoundReport, require
 
 __all__ = ["MIN_DURATION", "learn", "learn_failure", "learn_rejection", "push_rate", "stood"]
@@ -57,7 +60,20 @@ def learn(kb: KnowledgeBase, experience: RoundReport, params: LearnerParams) -> 
             del elites[e.state_bin]  # it stopped paying: do not seed with it again
     return replace(kb, q=q, visits=visits, dynamics=model,
                    arbiter=kb.arbiter.updated(e.chosen, r, params.arbiter, e.estimate),
-                   rounds=kb.rounds + 1, elites=elites)
+                   rounds=kb.rounds + 1, elites=elites, push_lengths=_push_lengths(kb, e, params),
+                   # The leader executed this advice: its contacts could be reached.
+                   wall_margin=max(0.0, kb.wall_margin - params.reach.acceptance_step))
+
+
+def _push_lengths(kb: KnowledgeBase, e: RoundReport, params: LearnerParams
+                  ) -> PushLengthStats | None:
+    """The advised push length's record learns the round's times and where it left the box."""
+    if e.push_context is None or e.push_arm is None or e.round_time is None or (
+            e.push_time is None or e.push_next is None or e.goal_distances is None):
+        return kb.push_lengths
+    return kb.push_stats(params).updated(e.push_context, e.push_arm, e.push_time,
+                                         max(0.0, e.round_time - e.push_time),
+                                         e.goal_distances, None if e.done else e.push_next)
 
 
 def push_rate(e: RoundReport) -> float:

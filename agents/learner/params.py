@@ -28,6 +28,7 @@ __all__ = [
     "FormationParams",
     "GAParams",
     "LearnerParams",
+    "PushLengthParams",
     "QParams",
     "ReachParams",
     "flat_params",
@@ -205,15 +206,22 @@ class ReachParams:
     approach: float = 6.0
     #: Each rejection by the leader of a contact the mask allowed widens the margin this much ...
     rejection_step: float = 1.0
-    #: ... up to this much in total.
+    #: ... up to this much in total ...
     max_extra_margin: float = 10.0
+    #: ... and each round whose advice the leader executed narrows it this much again. Without
+    #: it the margin only grew: 50 training episodes on ``obstacles`` left it at the full 10,
+    #: and the trained learner, unable to stand near the obstacles, took a median 52 s to the
+    #: goal against 41 s with the margin reset (headless, seeds 101-130). The margin now
+    #: settles where about one round in 1 + rejection_step / acceptance_step is refused.
+    acceptance_step: float = 0.1
     #: β codes either side of a contact a robot could not get to that are left out with it
     #: (one code is 1/32 of the perimeter: the way round is shut for its neighbours too).
     unreached_width: int = 1
 
     def __post_init__(self) -> None:
         _check(min(self.stand_margin, self.approach, self.rejection_step,
-                   self.max_extra_margin) >= 0.0, "reach lengths must be >= 0")
+                   self.max_extra_margin, self.acceptance_step) >= 0.0,
+               "reach lengths must be >= 0")
         _check(self.unreached_width >= 0, "unreached_width must be >= 0")
 
 
@@ -245,6 +253,79 @@ class FormationParams:
 
 
 @dataclass(frozen=True)
+class PushLengthParams:
+    """The learned longest push of a round (pushlength.py)."""
+
+    #: The longest pushes (sim s) an arm may advise. The first is the leader's own
+    #: (``BehaviourParams.push_duration``); 5 and 8 s are where the headless sweeps differed,
+    #: 12 s lets a push from 300 units off cover most of the way.
+    lengths: tuple[float, ...] = (3.0, 5.0, 8.0, 12.0)
+    #: The fractions of what is left that a push near the goal is timed to cover. The first is
+    #: the leader's own (``BehaviourParams.approach_fraction``): 0.8 from 60 units off leaves
+    #: 12, outside the paper's tolerance of 10. Headless on ``paper`` (50 training episodes,
+    #: seeds 101-130 after), 0.95 was learned to overshoot, and lengths without a second
+    #: fraction left a median of 3 rounds where (0.8, 0.9) left 2.
+    approaches: tuple[float, ...] = (0.8, 0.9)
+    #: Edges of the bands of the box's way to the goal (arena units): an 8 s push of three
+    #: robots covers ~160, a 3 s one ~60.
+    bands: tuple[float, ...] = (60.0, 160.0)
+    #: Edges of the bands of the rotation still needed toward the goal's angle (rad; 0 without
+    #: one). With one "turning or not" edge, a push that turned the box past the goal's angle
+    #: looked like one that turned it just enough, and on ``oriented`` the learner advised the
+    #: 8 s pushes that overshoot (its trained episodes took a median 51 s against 28 s).
+    turn_bands: tuple[float, ...] = (0.1, 0.5)
+    #: Rounds of an arm in a context before it may replace the first arm, and of the first arm
+    #: before anything replaces it (a learner may only leave the leader's own push where it
+    #: has the evidence, as in safe policy improvement with baseline bootstrapping).
+    min_visits: int = 8
+    #: An arm replaces the first only if its time to go plus this many standard errors is
+    #: below the first's less as many of its own (pushlength.py). With the first's own error
+    #: left out, a first arm seen 7 times in training lost to one seen 68 times.
+    confidence: float = 1.0
+    #: Whether rounds that aim at a corner round an obstacle choose their push too. Off: on
+    #: ``obstacles`` (headless, 50 training episodes, seeds 101-130 after) every learned length
+    #: there cost time (a fresh learner with the learned lengths: median 55 s against 40 s).
+    #: Beside an obstacle a push's outcome turns on the obstacle's shape, which no context here
+    #: holds, and a longer push runs the box into it; those rounds keep the leader's own.
+    detours: bool = False
+    #: Whether rounds that still turn the box toward the goal's angle (past the first rotation
+    #: band) choose their push too. Off: on ``oriented`` (headless, 50-150 training episodes,
+    #: seeds 61-90 and 101-130 after) the learned lengths there cost time (a fresh learner
+    #: with them: median 36-37 s against 28 s). A turning push's worth depends on the torque
+    #: the formation was given, which the contexts do not hold: the formation and the length
+    #: were learned apart, and a length learned with one formation overturned the box with
+    #: another.
+    turning: bool = False
+    #: Training only (``boxpush train``): the chance of a random arm once each has been tried.
+    explore: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check(len(self.lengths) >= 1 and all(0.0 < v < 60.0 for v in self.lengths),
+               "push lengths must be in (0, 60) s, at least one")
+        _check(len(self.approaches) >= 1 and all(0.0 < v <= 1.0 for v in self.approaches),
+               "approaches must be in (0, 1], at least one")
+        _check(all(0.0 < a < b for a, b in zip(self.bands, self.bands[1:], strict=False))
+               and all(b > 0.0 for b in self.bands), "bands must be positive and increasing")
+        _check(all(0.0 < a < b for a, b in zip(self.turn_bands, self.turn_bands[1:],
+                                                 strict=False))
+               and all(b > 0.0 for b in self.turn_bands),
+               "turn_bands must be positive and increasing")
+        _check(self.confidence >= 0.0, "confidence must be >= 0")
+        _check(self.min_visits >= 0 and 0.0 <= self.explore <= 1.0,
+               "min_visits must be >= 0 and explore in [0, 1]")
+
+    @property
+    def contexts(self) -> int:
+        """Round an obstacle or not, times distance bands, times rotation bands."""
+        return 2 * (len(self.bands) + 1) * (len(self.turn_bands) + 1)
+
+    @property
+    def arms(self) -> tuple[tuple[float, float], ...]:
+        """Every (longest push, approach fraction); the first is the leader's own."""
+        return tuple((n, a) for n in self.lengths for a in self.approaches)
+
+
+@dataclass(frozen=True)
 class LearnerParams:
     """All of the learner's parameters."""
 
@@ -255,6 +336,7 @@ class LearnerParams:
     planner: PlannerParams = field(default_factory=PlannerParams)
     reach: ReachParams = field(default_factory=ReachParams)
     formation: FormationParams = field(default_factory=FormationParams)
+    push: PushLengthParams = field(default_factory=PushLengthParams)
     #: The friction cone of a push: must match the world's (geometry's default).
     push_cone: float = DEFAULT_PUSH_CONE
 
@@ -270,11 +352,18 @@ class LearnerParams:
         """Build from :meth:`to_dict` output; missing keys take their defaults."""
         groups = {"ga": GAParams, "q": QParams, "arbiter": ArbiterParams,
                   "dynamics": DynamicsParams, "planner": PlannerParams,
-                  "reach": ReachParams, "formation": FormationParams}
-        kwargs: dict[str, Any] = {k: groups[k](**v) for k, v in data.items() if k in groups}
+                  "reach": ReachParams, "formation": FormationParams,
+                  "push": PushLengthParams}
+        kwargs: dict[str, Any] = {k: groups[k](**_tuples(v)) for k, v in data.items()
+                                  if k in groups}
         if "push_cone" in data:
             kwargs["push_cone"] = float(data["push_cone"])
         return cls(**kwargs)
+
+
+def _tuples(fields: Mapping[str, Any]) -> dict[str, Any]:
+    """A group's fields from JSON: lists back to the tuples the dataclasses hold."""
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()}
 
 
 def to_jsonable(value: Any) -> Any:
@@ -331,6 +420,8 @@ def _parse_like(current: Any, text: str, key: str) -> Any:
             return text.lower() in ("true", "1")
         if isinstance(current, int):
             return int(text)
+        if isinstance(current, list):  # a tuple of numbers: "3,5,8"
+            return [float(v) for v in text.split(",")]
         return float(text)
     except ValueError:
         raise ValueError(f"--param {key}={text}: not a {type(current).__name__}") from None

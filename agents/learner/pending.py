@@ -45,6 +45,9 @@ class Pending:
     estimate: float | None = None
     #: The source the advice chose (``ga`` or ``rl``): a round that fails counts against it.
     choice: Source | None = None
+    #: The push length's context and arm advised (pushlength.py): its record learns the round.
+    push_context: int | None = None
+    push_arm: int | None = None
 
     @cached_property
     def text(self) -> str:
@@ -56,7 +59,8 @@ class Pending:
         """Plain JSON-able data."""
         return {"request": self.request.model_dump(mode="json"), "subgoal": list(self.subgoal),
                 "state_bin": self.state_bin, "action": self.action, "genes": list(self.genes),
-                "estimate": self.estimate, "choice": self.choice}
+                "estimate": self.estimate, "choice": self.choice,
+                "push_context": self.push_context, "push_arm": self.push_arm}
 
     @classmethod
     def from_dict(cls, data: dict[str, object]) -> Pending:
@@ -78,9 +82,14 @@ class Pending:
             raise ValueError(f"choice {raw_choice!r} is not ga, rl or null")
         choice: Source | None = None if raw_choice is None else (
             "ga" if raw_choice == "ga" else "rl")
+        push = [data.get("push_context"), data.get("push_arm")]
+        if not all(v is None or isinstance(v, int) for v in push):
+            raise TypeError("push_context and push_arm must be integers or null")
         return cls(StrategyRequest.model_validate(data["request"]),
                    (float(subgoal[0]), float(subgoal[1])), state_bin, action, tuple(genes),
-                   None if estimate is None else float(estimate), choice)
+                   None if estimate is None else float(estimate), choice,
+                   push[0] if isinstance(push[0], int) else None,
+                   push[1] if isinstance(push[1], int) else None)
 
 
 def pending_path(knowledge: Path) -> Path:

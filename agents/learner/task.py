@@ -16,6 +16,7 @@ from typing import Any, Literal
 from agents.learner.arbitrator import Arbitration, Source
 from agents.learner.dynamics import ExpectedResponse, PushResponse
 from agents.learner.params import DEFAULT_PUSH_DURATION, to_jsonable
+from agents.learner.pushlength import PushLengthChoice
 from world.geometry import Point
 from world.paths import Rect
 
@@ -140,6 +141,8 @@ class Decision:
     assignments: tuple[RobotPush, ...]
     strategy: Strategy = "hybrid"
     usable: int = 32  #: β codes where a robot can stand this round
+    #: the longest push advised (pushlength.py); None: the leader's own
+    push: PushLengthChoice | None = None
 
     @property
     def choice(self) -> Source:
@@ -166,6 +169,16 @@ class RoundReport:
     #: The chosen source's estimate at decision time (``Arbitration.estimate``): its record
     #: learns the residual. None (not known) leaves the records as they are.
     estimate: float | None = None
+    #: The push-length context and arm advised (``PushLengthChoice``), and the round's sim
+    #: time from the request to its measurement: the arm learns reward / round_time. None
+    #: (not advised, or a leader that does not say) teaches the push lengths nothing.
+    push_context: int | None = None
+    push_arm: int | None = None
+    round_time: float | None = None
+    push_time: float | None = None  #: sim s the round pushed (part of ``round_time``)
+    push_next: int | None = None  #: the push-length context the round left the box in
+    #: the box's distance to the (final) goal before and after the round
+    goal_distances: tuple[float, float] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able copy."""
@@ -183,7 +196,19 @@ class RoundReport:
                    bool(data.get("done", False)),
                    None if obs is None else PushResponse.from_dict(obs),
                    tuple(int(g) for g in data.get("genes", ())),
-                   None if data.get("estimate") is None else float(data["estimate"]))
+                   None if data.get("estimate") is None else float(data["estimate"]),
+                   _int_or_none(data.get("push_context")), _int_or_none(data.get("push_arm")),
+                   None if data.get("round_time") is None else float(data["round_time"]),
+                   None if data.get("push_time") is None else float(data["push_time"]),
+                   _int_or_none(data.get("push_next")), _pair_or_none(data.get("goal_distances")))
+
+
+def _int_or_none(value: Any) -> int | None:
+    return None if value is None else int(value)
+
+
+def _pair_or_none(value: Any) -> tuple[float, float] | None:
+    return None if value is None else (float(value[0]), float(value[1]))
 
 
 def require(condition: bool, message: str) -> None:

@@ -78,6 +78,12 @@ class _Round:
     ready: set[str] = field(default_factory=set)
     before: Pose | None = None
     started: float = 0.0
+    #: sim time its Experience's round_time runs from: the start of the first round after the
+    #: last Experience, so rounds that failed in between count in the one that pushed
+    opened: float = 0.0
+    #: the longest push the learner advised (None: the leader's own, ``push_duration``)
+    push_length: float | None = None
+    approach: float | None = None  #: and the fraction of what is left near the goal
     duration: float = 1.0
     push_end: float = 0.0
     asked_at: float = 0.0
@@ -125,6 +131,8 @@ class Coordinator:
         # The round of the last Experience sent in this term (0: none): the learner waits for
         # that one before it answers, not for round - 1's, which a failed round never sends.
         self._experienced = 0
+        # When the rounds since the last Experience began (None: none has begun since).
+        self._open_since: float | None = None
 
     @property
     def round(self) -> int:
@@ -190,6 +198,7 @@ class Coordinator:
             self._command(self._fallback(), "leader")
             return
         self._round.state = msg.state
+        self._round.push_length, self._round.approach = msg.push_length, msg.approach
         proposal = msg.ga if msg.choice == "ga" else msg.rl
         self._round.action = proposal.action
         self._command(assignments, msg.choice)
@@ -252,7 +261,11 @@ class Coordinator:
             self.phase = LeadPhase.DONE
             self._send(Done(term=self.term, rounds=max(self.round, 0), sim_time=obs.sim_time))
             return
-        self._round = _Round(self.round + 1, self.goal, started=self._now(), before=obs.box)
+        now = self._now()
+        if self._open_since is None:
+            self._open_since = now
+        self._round = _Round(self.round + 1, self.goal, started=now, opened=self._open_since,
+                             before=obs.box)
         self._round.state = strategy.alpha_bin(strategy.alpha(obs.box, self.goal), b.alpha_bins)
         if (not b.use_learner or self._failures >= b.fallback_after_failures
                 or self._learner_gone()
@@ -306,8 +319,10 @@ class Coordinator:
         # Time the push against where it aims (round an obstacle: the next waypoint), so that
         # a long push does not carry the box past a corner of its way.
         aim = plans.aim(r.before, r.goal, obs.obstacles if obs else (), self._p.robot)
-        r.duration = strategy.step_duration(r.before, aim, self._p.behaviour, self._speed,
-                                            final=aim == r.goal)
+        r.duration = strategy.step_duration(
+            r.before, aim, self._p.behaviour, self._speed, final=aim == r.goal,
+            longest=None if source == "leader" else r.push_length,
+            approach=None if source == "leader" else r.approach)
         r.command = Command(term=self.term, round=r.number, assignments=list(assignments),
                             duration=r.duration, source=source)
         r.ready, r.started, self.phase = set(), self._now(), LeadPhase.ASSEMBLE
@@ -330,8 +345,9 @@ class Coordinator:
             reward=strategy.reward(r.before, obs.box, r.goal, b.orientation_weight),
             next_state=strategy.alpha_bin(strategy.alpha(obs.box, goal_now), b.alpha_bins),
             box_before=r.before, box_after=obs.box, goal=r.goal, duration=r.duration,
-            rejected=[b % 1.0 for b in r.rejected]))
-        self._experienced = r.number
+            rejected=[b % 1.0 for b in r.rejected],
+            round_time=max(0.0, obs.sim_time - r.opened)))
+        self._experienced, self._open_since = r.number, None
         self._settled.append((obs.box.x, obs.box.y))
         if r.duration > 0.0:
             self._speed = math.hypot(obs.box.x - r.before.x, obs.box.y - r.before.y) / r.duration

@@ -118,6 +118,9 @@ class BehaviourParams:
     #: (issue 13). Three seconds move the paper's box ~60 units, a third of a typical distance,
     #: and still leave a round to correct the heading before the box drifts far off the line.
     push_duration: float = 3.0
+    #: The longest push the leader accepts from the learner's advice (``Advice.push_length``):
+    #: the learner learns how long pushes pay (agents/learner/pushlength.py), within this.
+    max_push: float = 15.0
     #: Prior of the box's speed under a push (units/s), until a round has measured it: three
     #: robots of 3300 move the paper's box ~20 units in a 1 s push.
     push_speed: float = 20.0

@@ -61,7 +61,8 @@ def goal_reached(box: Pose, goal: GoalPose, robot: RobotParams, fraction: float)
 
 
 def step_duration(box: Pose | GoalPose, goal: GoalPose, params: BehaviourParams,
-                  speed: float | None = None, final: bool = True) -> float:
+                  speed: float | None = None, final: bool = True,
+                  longest: float | None = None, approach: float | None = None) -> float:
     """How long to push this round toward ``goal`` (the goal, or a waypoint round an obstacle).
 
     Long while far (``params.push_duration``): the push is the only part of a round that moves
@@ -70,11 +71,16 @@ def step_duration(box: Pose | GoalPose, goal: GoalPose, params: BehaviourParams,
     ``speed``, the box's speed under the last push (``params.push_speed`` before one is
     measured), so that it stops short of the goal rather than beyond it. A waypoint round an
     obstacle (``final`` False) is pushed all the way to: the box need not stop there, the next
-    round turns it toward the next one.
+    round turns it toward the next one. ``longest`` is the learner's advice for the far push
+    (``Advice.push_length``), bounded by ``params.max_push``; None keeps ``push_duration``.
+    ``approach`` is its advice for the fraction near the goal (``Advice.approach``); None keeps
+    ``approach_fraction``.
     """
     left = math.hypot(box.x - goal.x, box.y - goal.y)
     if isinstance(box, Pose):
         left += params.orientation_weight * orientation_error(box, goal)
     v = speed if speed is not None and speed > 0.0 else params.push_speed
-    wanted = (params.approach_fraction if final else 1.0) * left / max(v, 1e-9)
-    return max(params.min_push, min(params.push_duration, wanted))
+    fraction = params.approach_fraction if approach is None else approach
+    wanted = (fraction if final else 1.0) * left / max(v, 1e-9)
+    cap = params.push_duration if longest is None else min(longest, params.max_push)
+    return max(params.min_push, min(cap, wanted))

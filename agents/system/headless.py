@@ -39,6 +39,7 @@ from agents.learner.decide import (
 from agents.learner.dynamics import PushResponse
 from agents.learner.knowledge import KnowledgeBase
 from agents.learner.params import LearnerParams
+from agents.learner.pushlength import push_context, way_left
 from agents.learner.qlearning import reward as learner_reward
 from agents.robot import plans, strategy
 from agents.robot.beliefs import STILL
@@ -77,6 +78,9 @@ class _Team:
 def run_headless(resolved: ResolvedScenario, kb: KnowledgeBase, params: LearnerParams,
                  mode: Strategy, seed: int) -> tuple[HeadlessResult, KnowledgeBase]:
     """Rounds until the goal or the time limit; returns the result and the knowledge learned."""
+    # A new episode: the robots stand nowhere yet (the learner agent forgets the last
+    # episode's contacts the same way), so the first walk is not priced from the last one's.
+    kb = replace(kb, formation=())
     s = resolved.scenario
     p = Params(robot_params(s), BehaviourParams())
     team = _Team(World(resolved), p, Mover(p.robot, p.behaviour), _obstacles(resolved),
@@ -87,6 +91,9 @@ def run_headless(resolved: ResolvedScenario, kb: KnowledgeBase, params: LearnerP
     failures, unreached = 0, list[float]()
     last: list[m.Assignment] = []  # the last round's pushes (a stuck box gets them perturbed)
     rng = np.random.default_rng([seed, 1])
+    # When the round being learned began: after the last push, so that the rounds that failed
+    # in between (a timed-out assembly) count in its time, as the leader counts them.
+    opened = 0.0
     while team.world.sim_time < s.time_limit:
         snap = team.world.snapshot()
         if snap.complete:
@@ -121,7 +128,10 @@ def run_headless(resolved: ResolvedScenario, kb: KnowledgeBase, params: LearnerP
                 kb = learn_failure(kb, d.choice, d.arbitration.estimate, params)  # asked again
             continue
         failures, last = 0, list(pushes)
-        duration = strategy.step_duration(before, _goal(team), p.behaviour)
+        advised = d.push if d is not None and source != "leader" else None
+        duration = strategy.step_duration(
+            before, _goal(team), p.behaviour, longest=None if advised is None else advised.length,
+            approach=None if advised is None else advised.approach)
         _push(team, pushes, duration)
         # Where the robots now stand, as the learner agent takes it from every Experience (the
         # leader's own rounds too): the next decision counts a walk away from here.
@@ -133,8 +143,9 @@ def run_headless(resolved: ResolvedScenario, kb: KnowledgeBase, params: LearnerP
         r = strategy.reward(before, after, _goal(team), p.behaviour.orientation_weight)
         out.rewards.append(r)
         if d is not None and source != "leader":
-            kb = learn(kb, _experience(team, state, d, before, after, pushes, duration, params),
-                       params)
+            kb = learn(kb, _experience(team, state, d, before, after, pushes, duration, params,
+                                       team.world.sim_time - opened), params)
+        opened = team.world.sim_time
     out.sim_time = team.world.sim_time
     return out, kb
 
@@ -249,7 +260,7 @@ def _push(team: _Team, pushes: Sequence[m.Assignment], duration: float) -> None:
 
 def _experience(team: _Team, state: TaskState, d: Decision, before: m.Pose, after: m.Pose,
                 pushes: Sequence[m.Assignment], duration: float,
-                params: LearnerParams) -> RoundReport:
+                params: LearnerParams, round_time: float) -> RoundReport:
     """What the learner agent makes of the leader's Experience (agents/learner/agent.py)."""
     s = team.world.resolved.scenario
     b0, b1 = (before.x, before.y, before.theta), (after.x, after.y, after.theta)
@@ -264,5 +275,12 @@ def _experience(team: _Team, state: TaskState, d: Decision, before: m.Pose, afte
     goal = _goal(team)
     nxt = replace(state, box=b1, goal=(goal.x, goal.y), goal_theta=goal.theta)
     reached = team.world.snapshot().complete
-    return RoundReport(d.state_bin, d.action, d.choice, r, situate(nxt, params)[2], reached, obs,
-                      d.ga.genes if d.choice == "ga" else (), d.arbitration.estimate)
+    push = d.push
+    then = situate(nxt, params)
+    return RoundReport(d.state_bin, d.action, d.choice, r, then[2], reached, obs,
+                       d.ga.genes if d.choice == "ga" else (), d.arbitration.estimate,
+                       None if push is None else push.context, None if push is None else push.arm,
+                       round_time, duration,
+                       push_context(b1, (goal.x, goal.y), goal.theta, then[0], params.push),
+                       (way_left(b0[:2], target, (goal.x, goal.y)),
+                        way_left(b1[:2], then[0], (goal.x, goal.y))))

@@ -8,10 +8,11 @@ visited fraction of the Q table, and the entries visited in that episode).
 
 Training explores: its episodes let the arbitrator draw an RL action the Q-learner has not yet
 learned from (``ArbiterParams.min_visits`` 0), as the paper's learner does, so Q learns from
-its own actions. Everywhere else (the holdout below, every real run) an untried RL action does
-not overrule the GA (:mod:`agents.learner.arbitrator`): training is where trying costs nothing
-but time, and a base trained without it learned nearly nothing (Q coverage 0.04 after 60
-`paper` episodes against 0.22).
+its own actions, and it tries every push length a few times per context before it trusts the
+best one (:mod:`agents.learner.pushlength`). Everywhere else (the holdout below, every real
+run) an untried RL action does not overrule the GA (:mod:`agents.learner.arbitrator`):
+training is where trying costs nothing but time, and a base trained without it learned nearly
+nothing (Q coverage 0.04 after 60 `paper` episodes against 0.22).
 
 Then the trained base is compared with a fresh one on ``holdout`` seeds that training never saw
 (the same seeds for both; each episode still learns as it goes, as a real run does): the median
@@ -89,9 +90,16 @@ def train(plan: TrainPlan, on_episode: Callable[[dict[str, Any]], None] | None =
     return report
 
 
+#: Training's chance of a random push length once each has been tried (pushlength.py).
+PUSH_EXPLORE = 0.2
+
+
 def exploring_params(params: LearnerParams) -> LearnerParams:
-    """``params`` for training episodes: untried RL actions may be drawn against the GA."""
-    return dataclasses.replace(params, arbiter=dataclasses.replace(params.arbiter, min_visits=0))
+    """``params`` for training episodes: untried RL actions may be drawn against the GA, and
+    every push length is tried before the best known is trusted."""
+    return dataclasses.replace(
+        params, arbiter=dataclasses.replace(params.arbiter, min_visits=0),
+        push=dataclasses.replace(params.push, explore=max(params.push.explore, PUSH_EXPLORE)))
 
 
 def _resolved(plan: TrainPlan, seed: int) -> Any:

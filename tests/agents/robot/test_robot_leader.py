@@ -440,3 +440,47 @@ def test_robots_are_matched_to_the_nearest_contacts() -> None:
         assert cmd.source == "ga"  # the same pushes: still the learner's strategy
 
     run(body)
+
+
+def test_the_leader_pushes_as_long_as_the_learner_advises() -> None:
+    # 120 units from the goal at the prior 20 units/s: its own rule pushes 3 s (of 0.8 · 6 s);
+    # advised 8 s, the approach still cuts it to 0.8 of the way, and advised 0.9, to 0.9 of it.
+    async def body(bench: Bench) -> None:
+        await make_leader(bench)
+        bench.world_state(BOX)
+        request = await bench.got(m.StrategyRequest).next()
+        longer = advice(request.term, request.round, PLAN).model_copy(
+            update={"push_length": 8.0, "approach": 0.9})
+        bench.send("learner", t.ADVICE, longer)
+        cmd = await bench.got(m.Command).next()
+        assert cmd.duration == pytest.approx(0.9 * 120.0 / 20.0)
+
+    run(body)
+
+
+def test_an_experience_times_its_round_from_the_first_attempt_since_the_last() -> None:
+    # A round that failed sends no Experience: its time counts in the next one's round_time, as
+    # the learner needs it to price the push that left the box where robots could not get to.
+    async def body(bench: Bench) -> None:
+        await make_leader(bench)
+        bench.world_state(BOX)
+        first = await bench.got(m.StrategyRequest).next()
+        opened = first.header.sim_time
+        bench.send("learner", t.ADVICE, advice(first.term, first.round, PLAN))
+        cmd = await bench.got(m.Command).next()
+        bench.send("robot-2", t.BLOCKED, m.Blocked(term=1, round=cmd.round, robot="robot-2"))
+        await until(lambda: bench.agent.state == "lead:observe")
+        for _ in range(20):  # two seconds pass before the next round
+            await bench.sense(box=BOX)
+        bench.world_state(BOX)
+        second = await bench.got(m.StrategyRequest).next()
+        assert second.header.sim_time >= opened + 2.0
+        bench.send("learner", t.ADVICE, advice(second.term, second.round, PLAN))
+        cmd = await bench.got(m.Command).next()
+        await all_ready(bench, cmd)
+        exp = await push_and_settle(bench, m.Pose(x=215.0, y=200.0))
+        assert exp.round == second.round and exp.round_time is not None
+        assert exp.round_time == pytest.approx(exp.header.sim_time - opened, abs=0.15)
+        assert exp.round_time > exp.header.sim_time - second.header.sim_time + 1.9
+
+    run(body)
