@@ -384,10 +384,15 @@ def flat_params(params: LearnerParams) -> dict[str, str]:
     flat: dict[str, str] = {}
     for name, value in params.to_dict().items():
         if isinstance(value, dict):
-            flat.update({f"{name}.{k}": repr(v) for k, v in value.items()})
+            flat.update({f"{name}.{k}": _flat(v) for k, v in value.items()})
         else:
-            flat[name] = repr(value)
+            flat[name] = _flat(value)
     return flat
+
+
+def _flat(value: Any) -> str:
+    """One value as ``--param`` takes it back: numbers by repr, tuples as "3.0,5.0"."""
+    return ",".join(repr(v) for v in value) if isinstance(value, list) else repr(value)
 
 
 def with_overrides(params: LearnerParams, overrides: Mapping[str, str]) -> LearnerParams:
@@ -420,8 +425,8 @@ def _parse_like(current: Any, text: str, key: str) -> Any:
             return text.lower() in ("true", "1")
         if isinstance(current, int):
             return int(text)
-        if isinstance(current, list):  # a tuple of numbers: "3,5,8"
-            return [float(v) for v in text.split(",")]
+        if isinstance(current, list):  # a tuple of numbers: "3,5,8" (or flat_params' "[3, 5]")
+            return [float(v) for v in text.strip().strip("[]").split(",") if v.strip()]
         return float(text)
     except ValueError:
         raise ValueError(f"--param {key}={text}: not a {type(current).__name__}") from None

@@ -12,6 +12,8 @@ import asyncio
 import signal
 import sys
 
+import zenoh
+
 from agents.runtime.lifetime import die_with_parent
 from protocol.bus.transport import DEFAULT_ENDPOINT, TransportConfig, ZenohTransport
 
@@ -42,6 +44,9 @@ async def serve(listen: list[str], connect: list[str], config_file: str | None) 
 def main(argv: list[str] | None = None) -> int:
     """Parse arguments and run the router."""
     die_with_parent()
+    # zenoh's own log on stderr: errors by default, more with RUST_LOG (e.g. zenoh=debug);
+    # the supervisor writes it to the run's router.log.
+    zenoh.init_log_from_env_or("error")
     p = argparse.ArgumentParser(prog="boxpush router", description="Run a zenoh router.")
     p.add_argument("--listen", action="append", default=None)
     p.add_argument("--connect", action="append", default=[])

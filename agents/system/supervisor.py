@@ -159,17 +159,24 @@ class Supervisor:
                *(a for ep in self.spec.router_connect for a in ("--connect", ep))]
         if self.spec.router_config is not None:
             cmd += ["--zenoh-config", self.spec.router_config]
-        self._router = await asyncio.create_subprocess_exec(
-            *cmd, stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE,
-            start_new_session=True, env=self._env())
-        assert self._router.stdout is not None and self._router.stderr is not None
+        # Its stderr goes to a file, never to a pipe: nobody reads a pipe once the router is
+        # up, and a router that logs (zenoh's warnings, RUST_LOG) would block on a full one.
+        log_path = self.log_dir / "router.log"
+        start = log_path.stat().st_size if log_path.exists() else 0
+        with open(log_path, "ab") as log_file:  # noqa: ASYNC230 (local, quick)
+            self._router = await asyncio.create_subprocess_exec(
+                *cmd, stdin=asyncio.subprocess.DEVNULL, stdout=asyncio.subprocess.PIPE,
+                stderr=log_file, start_new_session=True, env=self._env())
+        assert self._router.stdout is not None
         try:
             line = await asyncio.wait_for(self._router.stdout.readline(), READY_TIMEOUT_S)
         except TimeoutError:
             line = b""
         if not line.startswith(b"ready"):
             await self._terminate(self._router)
-            err = (await self._router.stderr.read()).decode(errors="replace").strip()
+            with open(log_path, "rb") as log_file:  # noqa: ASYNC230
+                log_file.seek(start)
+                err = log_file.read().decode(errors="replace").strip()
             raise SupervisorError(f"the zenoh router could not start on {self.spec.endpoint}: "
                                   f"{err or 'no reason given'}")
 

@@ -26,7 +26,10 @@ from agents.tools.replay import Player, ReplayOptions, live_agents
 from protocol.bus.transport import TransportConfig, ZenohTransport, free_loopback_endpoint
 from protocol.topics import validate_run_name
 
-__all__ = ["PlaybackRequest", "run_playback"]
+__all__ = ["LINGER_S", "PlaybackRequest", "run_playback"]
+
+#: Seconds the replay's session stays open after its last message (ZenohTransport.close).
+LINGER_S = 1.0
 
 
 class PlaybackError(ValueError):
@@ -91,7 +94,8 @@ def run_playback(request: PlaybackRequest, out: TextIO = sys.stdout,
             return _replace(log, transport, request, target, target_run, endpoint, status, out)
         return _play(log, transport, request, target_run, status, out)
     finally:
-        transport.close()
+        # Linger: what was published last must reach the subscribers (transport.close).
+        transport.close(linger_s=LINGER_S)
 
 
 def _play(log: RecordedLog, transport: ZenohTransport, request: PlaybackRequest, run: str,

@@ -11,6 +11,7 @@ import contextlib
 import json
 import socket
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal, Protocol
@@ -31,6 +32,9 @@ __all__ = [
 
 #: Where ``boxpush run`` opens its embedded router, and where agents connect by default.
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+#: How long a lingering close waits for a router's reply to its flush query (a router gone or
+#: cut off: the samples are lost anyway).
+FLUSH_TIMEOUT_S = 1.0
 
 
 def free_loopback_endpoint() -> str:
@@ -178,8 +182,19 @@ class ZenohTransport:
             self._declared.append(handle)
         return handle
 
-    def close(self) -> None:
-        """Undeclare everything explicitly, then close the session (zenoh-python #434)."""
+    def close(self, linger_s: float = 0.0) -> None:
+        """Undeclare everything explicitly, then close the session (zenoh-python #434).
+
+        ``linger_s`` > 0 first waits for the router to have read everything published (see
+        :meth:`_flush`) and then that long, as a socket's SO_LINGER does: closing the session
+        discards what is still queued for the link or in the router's queues to slow
+        subscribers. ``boxpush replay`` lost the last message of a log (the learner's 15 KB
+        closing knowledge snapshot) that way, behind 3,000 others at ``--rate 0``: with the
+        barrier alone in two runs of three, with a second of linger in none of five.
+        """
+        if linger_s > 0.0:
+            self._flush()
+            time.sleep(linger_s)  # no zenoh API says when the router's queues are empty
         with self._lock:
             declared, self._declared = self._declared, []
         for handle in reversed(declared):
@@ -189,6 +204,22 @@ class ZenohTransport:
         self._publishers.clear()
         if not self._session.is_closed():
             self._session.close()  # type: ignore[no-untyped-call]
+
+
+    def _flush(self) -> None:
+        """Wait until each router this session is a client of has read everything published
+        so far (bounded by :data:`FLUSH_TIMEOUT_S` each): a query to the router's admin space
+        travels the same queue after the samples, and its reply comes once the router has read
+        them. (A query to a key nobody serves is answered by the session itself and proves
+        nothing.) An access-control list that denies the admin space makes it wait the bound.
+        """
+        if not self._publishers or self._session.is_closed():
+            return
+        routers = list(self._session.info.routers_zid())
+        with contextlib.suppress(zenoh.ZError):
+            for router in routers:
+                for _ in self._session.get(f"@/{router}/router", timeout=FLUSH_TIMEOUT_S):
+                    pass
 
 
 def _quietly_undeclare(handle: Handle) -> None:

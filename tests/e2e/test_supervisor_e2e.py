@@ -170,3 +170,24 @@ def options(tmp_path: Path) -> episode.EpisodeOptions:
     return episode.EpisodeOptions(
         scenario_path=path, resolved=resolve(load_scenario(path)), seed=1, speed="max",
         run="suptest", endpoint="unused", out=tmp_path / "episode.mcap", json_output=True)
+
+
+def test_a_router_that_cannot_listen_is_named_with_its_reason_from_its_log(
+        tmp_path: Path) -> None:
+    # The router's stderr goes to DIR/router.log, not to a pipe nobody reads once it is up (a
+    # router that logs would block on a full pipe and stop routing): the reason it could not
+    # start is read back from there.
+    from agents.system.supervisor import SupervisorError
+
+    async def scenario() -> None:
+        sup = Supervisor(LaunchSpec(run="suptest", endpoint="tcp/256.0.0.1:7447",
+                                    agents=(AgentSpec("idle", "a"),)), tmp_path)
+        try:
+            with pytest.raises(SupervisorError, match=r"router could not start .*256\.0\.0\.1"):
+                await sup.start()
+        finally:
+            await sup.stop()
+        log = (tmp_path / "router.log").read_text()
+        assert "256.0.0.1" in log
+
+    asyncio.run(scenario())

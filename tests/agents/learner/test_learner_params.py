@@ -22,3 +22,14 @@ def test_round_trip_through_json() -> None:
 def test_bad_values_fail_at_construction(build: object) -> None:
     with pytest.raises(ValueError):
         build()  # type: ignore[operator]
+
+
+def test_every_flat_parameter_reads_back_as_it_was() -> None:
+    # A replaced learner is started with the recorded run's flat parameters (boxpush replay):
+    # each must parse back to itself, tuples of numbers too ("push.lengths=3.0,5.0,8.0,12.0").
+    from agents.learner.params import LearnerParams, flat_params, with_overrides
+    params = LearnerParams()
+    flat = flat_params(params)
+    assert flat["push.lengths"] == "3.0,5.0,8.0,12.0"
+    assert with_overrides(params, flat) == params
+    assert with_overrides(params, {"push.lengths": "[3.0, 8.0]"}).push.lengths == (3.0, 8.0)
