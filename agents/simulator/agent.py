@@ -7,7 +7,11 @@ for that tick, and steps the physics. Pacing (``--speed``):
   not in by then count as "hold still";
 * ``max``: as fast as the robots keep up — each tick waits for the reply of every live robot,
   with a wall timeout so a dead or frozen robot cannot stall the world. A robot that misses
-  :data:`UNRESPONSIVE_AFTER` ticks in a row is not waited for until it answers again.
+  :data:`UNRESPONSIVE_AFTER` ticks in a row is not waited for until it answers again. While
+  *no* robot is alive (every token gone: a team whose link is cut, a team restarting) the clock
+  holds until one is back: with nobody to keep up with, "as fast as possible" ran 1,200 s of
+  sim time in 18 wall seconds of a 5 s cut, and the team came back to a world at its time limit
+  (issue 12's cut-link hang).
 
 The world starts stepping only once every expected agent's liveliness token is up (the
 readiness barrier). It publishes ``GroundTruth`` every tick and ``CameraFrame`` at the camera
@@ -48,7 +52,7 @@ CAMERA_SCALE = 0.5
 class WorldPhase(StrEnum):
     """The world agent's states (its heartbeat's; the values are the wire's)."""
 
-    WAITING = "waiting"  #: for every robot and the vision agent to be alive
+    WAITING = "waiting"  #: for every expected agent to be alive, or (max) for any robot
     RUNNING = "running"  #: ticking
     TIME_LIMIT = "time-limit"  #: the scenario's time limit passed: idle until stopped
 
@@ -74,6 +78,7 @@ class Simulator(Agent):
         self.expected = {a for a in expect.split(",") if a}
         self._alive: set[str] = set()
         self._everyone_here = asyncio.Event()
+        self._a_robot_alive = asyncio.Event()  # any of the world's robots has its token up
         self._commands: dict[str, m.Drive | m.Push] = {}
         self._missing: set[str] = set()
         # Resolved (with "timed out?") when the tick's last awaited reply is in, or on timeout.
@@ -106,6 +111,10 @@ class Simulator(Agent):
         (self._alive.add if alive else self._alive.discard)(agent)
         if self.expected <= self._alive:
             self._everyone_here.set()
+        if self._alive.intersection(self.world.robot_ids):
+            self._a_robot_alive.set()
+        else:
+            self._a_robot_alive.clear()
         if agent in self._missing and not alive:
             self._missing.discard(agent)
             if not self._missing:
@@ -135,6 +144,10 @@ class Simulator(Agent):
         tick_s = self.scenario.physics.substeps * self.scenario.physics.dt
         self.clock.start()
         while self.world.sim_time < self.scenario.time_limit:
+            if self.speed is None and not self._a_robot_alive.is_set():
+                self.state = WorldPhase.WAITING  # the whole team is gone: hold the clock
+                await self._a_robot_alive.wait()
+                self.state = WorldPhase.RUNNING
             self.bus.sim_time = self.world.sim_time
             self._publish_tick()
             if self.speed is None:

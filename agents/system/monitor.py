@@ -185,6 +185,11 @@ class EpisodeMonitor:
         await self._all_taken.wait()
 
     def _on_heartbeat(self, msg: m.Heartbeat) -> None:
+        if msg.kind == "world" and msg.state == "time-limit" and not self.finished.is_set():
+            # The world says so in every heartbeat, not only in its one last GroundTruth: a
+            # host that missed that one (a link cut at the wrong moment) still ends.
+            self._finish(False, f"time limit of {self.time_limit:g} s (sim) reached")
+            return
         taken = msg.info.get("taken")
         if msg.kind == "learner":
             self._learner_heard = True

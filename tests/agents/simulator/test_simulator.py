@@ -130,3 +130,33 @@ def test_camera_frames_are_rendered_only_while_someone_subscribes() -> None:
         assert [f.frame for f in frames[:3]] == [0, 1, 2]  # numbered from the first drawn
 
     run(body())
+
+
+def test_with_every_robot_gone_the_clock_holds_until_one_is_back(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # A cut link takes the whole team's tokens: at --speed max the world used to run on alone
+    # to its time limit, and the team came back to a world that would never tick again.
+    monkeypatch.setattr(simulator, "REPLY_TIMEOUT_S", 0.01)
+
+    async def body() -> None:
+        net = MemoryNetwork()
+        robots = [StandInRobot(net, r) for r in ROBOTS]
+        world, task = await world_with(net)
+        await robots[0].sensed(10)
+        for r in robots:
+            r.token.undeclare()
+        for _ in range(10_000):  # turns of the loop until the tokens' loss is heard
+            if world.state == "waiting":
+                break
+            await asyncio.sleep(0)
+        assert world.state == "waiting"
+        held = world.world.tick
+        for _ in range(200):
+            await asyncio.sleep(0)
+        assert world.world.tick == held  # no tick without a team
+        robots[1].token = robots[1].bus.declare_alive()
+        await robots[1].sensed(held + 5)
+        task.cancel()
+        assert world.state == "running"
+
+    run(body())

@@ -80,3 +80,20 @@ def test_a_learner_heard_from_another_host_is_waited_for_too() -> None:
         leader.publish(t.EXPERIENCE, EXPERIENCE)
         assert not await settled(monitor)
     asyncio.run(body())
+
+
+def test_the_worlds_heartbeat_at_its_time_limit_ends_the_episode() -> None:
+    # Its last GroundTruth may be lost (a cut link); its heartbeats keep saying "time-limit".
+    async def body() -> None:
+        monitor, leader, _ = await monitor_of("hybrid")
+        for beat in ("running", "time-limit"):
+            if beat == "time-limit":
+                await turns()
+                assert not monitor.finished.is_set()  # running: nothing ends
+            leader.publish(t.HEARTBEAT, m.Heartbeat(agent="world", kind="world", state=beat),
+                           id="world")
+        await asyncio.wait_for(monitor.finished.wait(), 10.0)
+        assert monitor.summary.success is False
+        assert "time limit" in (monitor.summary.reason or "")
+
+    asyncio.run(body())
