@@ -39,6 +39,9 @@ STATUS_PERIOD_S = 0.5
 #: Wall seconds the end of an episode waits for agents being restarted and a learner catching
 #: up with the experiences it missed (so the log and the knowledge base miss nothing).
 SETTLE_S = 20.0
+#: Wall seconds the world's token may be gone (after it was up) before a host gives the episode
+#: up: well past a cut link plus the routers' lease, so a host cut off for a while stays.
+WORLD_GONE_S = 30.0
 
 
 @dataclass(frozen=True)
@@ -157,6 +160,28 @@ class _Finished(Exception):
         self.name = name
 
 
+async def world_gone(supervisor: Supervisor, grace: float = WORLD_GONE_S) -> None:
+    """Return once the run's world, having been alive, has had no liveliness token for
+    ``grace`` wall seconds; never if the run has no world.
+
+    The world owns time and says when the episode ends; without it no ``Done`` and no time
+    limit can reach this host. A learner's host that stopped hearing the team through a
+    router after a cut link waited for one for ever (issue 12): now it ends, as failed.
+    """
+    worlds = [a.id for a in supervisor.spec.agents if a.kind == "world"]
+    if not worlds:
+        await asyncio.Event().wait()  # nothing to watch: never
+    world = worlds[0]
+    await supervisor.until(lambda: supervisor.alive(world))
+    while True:
+        await supervisor.until(lambda: not supervisor.alive(world))
+        try:
+            async with asyncio.timeout(grace):
+                await supervisor.until(lambda: supervisor.alive(world))
+        except TimeoutError:
+            return
+
+
 async def first_of(waits: Mapping[str, Callable[[], Awaitable[object]]]) -> str:
     """Run every wait in one task group; the name of the first to return (the rest are
     cancelled). An exception raised by any of them propagates (in an ``ExceptionGroup``)."""
@@ -233,14 +258,16 @@ async def _follow(options: EpisodeOptions, supervisor: Supervisor, summary: Summ
     monitor.start()
     waits: dict[str, Callable[[], Awaitable[object]]] = {
         "finished": monitor.finished.wait, "failed": supervisor.failed.wait,
-        "interrupted": interrupted.wait}
+        "interrupted": interrupted.wait, "world gone": lambda: world_gone(supervisor)}
     if options.show_status:
         waits["status"] = lambda: _status(monitor, sys.stderr)
     try:
-        await first_of(waits)
+        first = await first_of(waits)
     finally:
         if options.show_status:
             sys.stderr.write("\n")
+    if first == "world gone" and not monitor.finished.is_set():
+        monitor.fail(f"the world has been gone for {WORLD_GONE_S:g} s")
     if interrupted.is_set():
         monitor.fail("interrupted")
         return 0
