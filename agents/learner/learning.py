@@ -5,8 +5,8 @@ formation *is* a catalogue action (``RoundReport.action`` is None otherwise). GA
 dynamic model and the arbitrator, and a GA formation that gained ground becomes the seed of the
 next GA run in that state (``KnowledgeBase.elites``). A round that never pushed
 (:func:`learn_failure`) counts against the arbitrator's record of the source that chose it.
-The push length advised learns the
-round's times and where it left the box (:mod:`agents.learner.pushlength`).
+The push length advised learns the round's times and where it left the box
+(:mod:`agents.learner.pushlength`).
 Each function returns a new knowledge base.
 
 Rewards are learned **per second of push** (:func:`push_rate`): the paper's r = D_{i-1} - D_i

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from agents.learner import knowledge
+from agents.learner.agent import advice_message
 from agents.learner.decide import RoundReport, TaskState, decide, learn
 from agents.learner.knowledge import KnowledgeBase, KnowledgeError
 from agents.learner.params import LearnerParams, PushLengthParams, with_overrides
@@ -280,11 +281,23 @@ def test_the_leader_pushes_as_long_as_advised_within_its_cap() -> None:
                                   approach=0.9) == pytest.approx(1.8)
 
 
-def test_advice_carries_the_push_and_old_advice_still_parses() -> None:
-    fields = m.Advice.model_fields
-    assert fields["push_length"].default is None and fields["approach"].default is None
-    with pytest.raises(ValueError):
-        m.Experience.model_validate({"round_time": -1.0})
+def test_advice_carries_the_push_and_old_messages_still_parse() -> None:
+    # Logs written before the fields existed hold neither: they parse, as "not said".
+    pose = m.Pose(x=1.0, y=2.0, theta=0.0)
+    exp = m.Experience(term=1, round=1, source="ga", state=0, assignments=[], reward=1.0,
+                       next_state=0, box_before=pose, box_after=pose,
+                       goal=m.GoalPose(x=3.0, y=4.0), round_time=2.5)
+    old = exp.model_dump(mode="json")
+    del old["round_time"]
+    assert m.Experience.model_validate(old).round_time is None
+    with pytest.raises(ValueError, match="round_time"):
+        m.Experience.model_validate({**old, "round_time": -1.0})
+    advice = decide(state(), KnowledgeBase.fresh(PARAMS), PARAMS, seed=1)
+    sent = advice_message(advice).model_dump(mode="json")
+    assert (sent["push_length"], sent["approach"]) == (3.0, 0.8)
+    del sent["push_length"], sent["approach"]
+    back = m.Advice.model_validate(sent)
+    assert back.push_length is None and back.approach is None
 
 
 def test_rounds_that_turn_the_box_or_go_round_an_obstacle_keep_the_leaders_push() -> None:
