@@ -135,7 +135,9 @@ def arbitration_fields(d: Decision) -> dict[str, float]:
            "discount": i.discount, "forced": float(arb.forced),
            "ga_seeds": float(d.ga.seeded), "ga_kept": float(d.ga.kept),
            "ga_factor": d.ga.factor, "rl_factor": d.rl.factor,
-           "torque_target": d.ga.torque_target, "usable_contacts": float(d.usable)}
+           "torque_target": d.ga.torque_target, "usable_contacts": float(d.usable),
+           "rl_standable": float(d.rl.standable),
+           "yielded": float(not d.assignments)}  # decide.yields: the leader plans it
     for name in ("ga", "rl", "scale"):
         record = getattr(i.stats, name)
         out[f"{name}_count"], out[f"{name}_mean"] = float(record.count), record.mean
@@ -324,7 +326,7 @@ class LearnerAgent(Agent):
             req, (decision.subgoal[0], decision.subgoal[1]), decision.state_bin, decision.action,
             tuple(decision.ga.genes), decision.arbitration.estimate, decision.choice,
             None if decision.push is None else decision.push.context,
-            None if decision.push is None else decision.push.arm)
+            None if decision.push is None else decision.push.arm, decision.standable)
         while len(self._decisions) > REMEMBERED_DECISIONS:
             self._decisions.popitem(last=False)
         save_pending(self._decisions, self.kb_path)  # before the Advice leaves
@@ -353,7 +355,7 @@ class LearnerAgent(Agent):
                 self.learned += 1
             elif exp.rejected:
                 # It refused our contacts as unreachable: learn to stand further off the walls.
-                kb = learn_rejection(kb, self.params)
+                kb = learn_rejection(kb, self.params, remembered.standable)
                 self.learned += 1
         if (exp.term, exp.round) >= self._stood_at and exp.assignments:
             # Where the robots stand now (a resent older round does not move them back).

@@ -40,6 +40,14 @@ Two rules beyond the paper's probabilistic choice:
   all four scenarios: median +4.2 s on ``paper``, +8.4 on ``obstacles``, +3.7 on
   ``goal-change``, +2.7 on ``oriented`` (one failure). With a knowledge base that has learned
   (``--knowledge``), the choice is the probabilistic one above.
+* (2026-12-25) an RL action with a contact the learner's mask says no robot can stand at
+  (``rl_standable`` False: reach.py) is never taken over the GA, whose formations keep only
+  usable contacts. A catalogue action is a whole team's formation and is not cut down, so next
+  to a wall it may have no usable version; the leader then refuses it as unreachable and plans
+  the round itself. In 60 headless training episodes of ``goal-change`` every one of the 88
+  refusals was such an RL action, and each widened the learner's standing margin
+  (``learn_rejection``): it reached its cap of 10, which shut the faces a box in a corner can
+  be pushed out from.
 """
 
 from __future__ import annotations
@@ -121,6 +129,8 @@ class ArbiterInputs:
     stats: ArbiterStats  #: the records at decision time
     ga_factor: float = 1.0  #: share of the GA proposal's round spent pushing (no walk: most)
     rl_factor: float = 1.0  #: the same for the RL proposal (formation.round_factor)
+    #: every contact of the RL proposal is one a robot can stand at (reach.py's mask)
+    rl_standable: bool = True
 
 
 @dataclass(frozen=True)
@@ -135,7 +145,7 @@ class Arbitration:
     inputs: ArbiterInputs
     temperature: float = 1.0  #: of the softmax, in reward units
     forced: bool = False  #: no draw: one value predicted a gain and the other a loss, or the
-    #: RL action was untried (fewer than ``min_visits``), so the GA was taken
+    #: RL action was untried (fewer than ``min_visits``) or not standable, so the GA was taken
     rl_estimate: float = 0.0  #: the RL's estimate before its record (Q trusted by visits, else
     #: the prediction): the base its residual is taken from
 
@@ -166,7 +176,9 @@ def arbitrate(inputs: ArbiterInputs, params: ArbiterParams, rng: np.random.Gener
     z = max(-50.0, min(50.0, (ga_value - rl_value) / temperature))  # exp() must not overflow
     p_ga = min(max(1.0 / (1.0 + math.exp(-z)), params.p_min), 1.0 - params.p_min)
     forced = (ga_value > 0.0) != (rl_value > 0.0)
-    if forced:
+    if not inputs.rl_standable:  # the leader would refuse it: nothing to learn, a round lost
+        p_ga, forced = 1.0, True
+    elif forced:
         p_ga = 1.0 if ga_value > 0.0 else 0.0
     elif inputs.rl_visits < params.min_visits:  # untried: nothing learned to set against the GA
         p_ga, forced = 1.0, True

@@ -10,7 +10,9 @@ finished round teaches (:mod:`agents.learner.learning`); this module puts them t
 re-exports their public names, so callers import from one place.
 
 ``strategy`` (``boxpush run --strategy``) is ``hybrid`` (the arbitrator chooses), ``ga`` or ``rl``
-(that proposal always; both are still computed and logged). ``TaskState.stagnant`` > 0 (the box
+(that proposal always; both are still computed and logged). When neither proposal is
+predicted to gain (:func:`yields`), the hybrid advises no assignments and the leader plans the
+round. ``TaskState.stagnant`` > 0 (the box
 has barely moved) asks for something else: the GA runs unseeded by the last good strategy and
 without the current contacts on a fresh random stream, and the RL takes its next-best action.
 ``TaskState.unreached`` (contacts robots could not get to since the box last moved) are left out of
@@ -23,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from agents.learner import ga
-from agents.learner.arbitrator import ArbiterInputs, arbitrate, fixed
+from agents.learner.arbitrator import ArbiterInputs, Arbitration, arbitrate, fixed
 from agents.learner.knowledge import KnowledgeBase
 from agents.learner.learning import learn, learn_failure, learn_rejection, stood
 from agents.learner.params import LearnerParams
@@ -57,6 +59,7 @@ __all__ = [
     "learn_rejection",
     "situate",
     "stood",
+    "yields",
 ]
 
 
@@ -79,7 +82,7 @@ def decide(state: TaskState, kb: KnowledgeBase, params: LearnerParams, seed: int
                           seeds(state, kb, params, alpha, s, rl_prop.action), rng_ga)
     inputs = ArbiterInputs(ga_prop.prediction.reward, rl_prop.prediction.reward,
                            rl_prop.q_value, rl_prop.visits, params.q.discount, kb.arbiter,
-                           ga_prop.factor, rl_prop.factor)
+                           ga_prop.factor, rl_prop.factor, rl_prop.standable)
     arb = (arbitrate(inputs, params.arbiter, rng_pick) if strategy == "hybrid"
            else fixed(strategy, inputs, params.arbiter))
     action: int | None
@@ -90,9 +93,31 @@ def decide(state: TaskState, kb: KnowledgeBase, params: LearnerParams, seed: int
         whole = len(ga_prop.assignments) == len(state.robots)
         action = catalogued(state, params, ga_prop.genes) if whole else None
         chosen = ga_prop.assignments
+    if strategy == "hybrid" and yields(arb, rl_prop.standable):
+        action, chosen = None, ()  # the leader plans this round itself (its fallback)
+    codes = [round(p.beta % 1.0 * ga.CODES) % ga.CODES for p in chosen]
     return Decision(state.term, state.round, seed, target, alpha, s, ga_prop, rl_prop, arb,
                     action, chosen, strategy, int(usable.sum()),
-                    push_length(state, kb, params, target, rng_push))
+                    push_length(state, kb, params, target, rng_push),
+                    all(bool(usable[c]) for c in codes))
+
+
+def yields(arb: Arbitration, rl_standable: bool) -> bool:
+    """True when neither proposal is worth a round: the GA's value is no gain, and the RL's is
+    none either or its contacts cannot be stood at. The hybrid then advises nothing, and the
+    leader plans the round itself (agents/robot/plans.py: every robot pushes toward the goal).
+
+    Where this happens is a box against walls: the GA's best formation there is predicted to
+    move it nowhere (the pushes a robot can make from the free faces point into a wall or do
+    not overcome the floor's friction), and the leader's plan, which pushes with the whole
+    team toward the goal and lets the torque turn the box, is what gets it out. Until
+    2026-12-25 the hybrid got there by accident: the RL action was taken instead, the leader
+    refused it, and the refusal also widened the learner's standing margin (arbitrator.py). On
+    ``corner``, headless, seeds 151-180, a fresh learner reached the goal in 16 of 30 without
+    this rule and 20 of 30 with it; on paper, obstacles, oriented and goal-change nothing
+    changed. ``--strategy ga`` and ``rl`` keep their source's proposal whatever it predicts.
+    """
+    return arb.ga_value <= 0.0 and (arb.rl_value <= 0.0 or not rl_standable)
 
 
 def push_length(state: TaskState, kb: KnowledgeBase, params: LearnerParams,

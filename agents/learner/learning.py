@@ -96,8 +96,17 @@ def learn_failure(kb: KnowledgeBase, chosen: Source, estimate: float | None,
     return replace(kb, arbiter=kb.arbiter.failed(chosen, params.arbiter, estimate))
 
 
-def learn_rejection(kb: KnowledgeBase, params: LearnerParams) -> KnowledgeBase:
-    """The leader refused this learner's contact points as unreachable: stand further off."""
+def learn_rejection(kb: KnowledgeBase, params: LearnerParams, standable: bool = True
+                    ) -> KnowledgeBase:
+    """The leader refused this learner's contact points as unreachable: stand further off.
+
+    Only when the mask had let them through (``standable``: Decision.standable). A refused
+    advice with a contact the mask had already ruled out (the one kind: an RL action with no
+    usable version beside a wall) says nothing of the margin; counted, those refusals took the
+    margin to its cap in training on ``goal-change`` (arbitrator.py says how).
+    """
+    if not standable:
+        return kb
     r = params.reach
     return replace(kb, wall_margin=min(kb.wall_margin + r.rejection_step, r.max_extra_margin))
 

@@ -48,6 +48,9 @@ class Pending:
     #: The push length's context and arm advised (pushlength.py): its record learns the round.
     push_context: int | None = None
     push_arm: int | None = None
+    #: Every advised contact was one the learner's mask allowed (Decision.standable): only
+    #: then does the leader's refusal widen the margin. True for files written before it.
+    standable: bool = True
 
     @cached_property
     def text(self) -> str:
@@ -60,7 +63,8 @@ class Pending:
         return {"request": self.request.model_dump(mode="json"), "subgoal": list(self.subgoal),
                 "state_bin": self.state_bin, "action": self.action, "genes": list(self.genes),
                 "estimate": self.estimate, "choice": self.choice,
-                "push_context": self.push_context, "push_arm": self.push_arm}
+                "push_context": self.push_context, "push_arm": self.push_arm,
+                "standable": self.standable}
 
     @classmethod
     def from_dict(cls, data: dict[str, object]) -> Pending:
@@ -85,11 +89,14 @@ class Pending:
         push = [data.get("push_context"), data.get("push_arm")]
         if not all(v is None or isinstance(v, int) for v in push):
             raise TypeError("push_context and push_arm must be integers or null")
+        standable = data.get("standable", True)
+        if not isinstance(standable, bool):
+            raise TypeError("standable must be true or false")
         return cls(StrategyRequest.model_validate(data["request"]),
                    (float(subgoal[0]), float(subgoal[1])), state_bin, action, tuple(genes),
                    None if estimate is None else float(estimate), choice,
                    push[0] if isinstance(push[0], int) else None,
-                   push[1] if isinstance(push[1], int) else None)
+                   push[1] if isinstance(push[1], int) else None, standable)
 
 
 def pending_path(knowledge: Path) -> Path:

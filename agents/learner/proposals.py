@@ -203,7 +203,8 @@ def rl_proposal(state: TaskState, kb: KnowledgeBase, params: LearnerParams, targ
     fx, fy, tq = wrench[a].tolist()
     return RLProposal(a, float(cat.heading[a]), float(kb.q[s, a]), int(kb.visits[s, a]),
                       explored, assign(state, cat.theta[a].tolist(), cat.beta[a].tolist()),
-                      (fx, fy), tq, preds[a], float(value[a]), float(factor[a]))
+                      (fx, fy), tq, preds[a], float(value[a]), float(factor[a]),
+                      bool(allowed[a]))
 
 
 def catalogued(state: TaskState, params: LearnerParams, genes: Sequence[int]) -> int | None:

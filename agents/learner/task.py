@@ -122,6 +122,9 @@ class RLProposal:
     prediction: ExpectedResponse
     value: float = 0.0  #: the ranking value: Q trusted by visits, else the model's prediction
     factor: float = 1.0  #: share of the round spent pushing (formation.round_factor)
+    #: every contact is one a robot can stand at (reach.py's mask); False only when no
+    #: catalogue action has all of its contacts usable
+    standable: bool = True
 
 
 @dataclass(frozen=True)
@@ -143,6 +146,9 @@ class Decision:
     usable: int = 32  #: β codes where a robot can stand this round
     #: the longest push advised (pushlength.py); None: the leader's own
     push: PushLengthChoice | None = None
+    #: every contact of the chosen assignments is one the learner's mask allows. When one is
+    #: not, the leader's refusal of it teaches nothing about the margin (learn_rejection).
+    standable: bool = True
 
     @property
     def choice(self) -> Source:

@@ -84,8 +84,8 @@ def _reward(ax: Axes, story: Story) -> None:
     rounds, predicted, actual = [], [], []
     for exp in story.experiences:
         advice = by_round.get((exp.term, exp.round))
-        if advice is None:
-            continue
+        if advice is None or exp.source != advice.choice:
+            continue  # the leader planned that round itself (it refused, or nothing was advised)
         chosen = advice.ga if advice.choice == "ga" else advice.rl
         rounds.append(exp.round)
         predicted.append(chosen.prediction.reward)

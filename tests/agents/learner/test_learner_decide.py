@@ -11,7 +11,15 @@ import sys
 import numpy as np
 import pytest
 
-from agents.learner.decide import RobotPush, RoundReport, TaskState, decide, learn, situate
+from agents.learner.decide import (
+    RobotPush,
+    RoundReport,
+    TaskState,
+    decide,
+    learn,
+    situate,
+    yields,
+)
 from agents.learner.dynamics import PushResponse
 from agents.learner.knowledge import KnowledgeBase, KnowledgeError
 from agents.learner.params import LearnerParams, QParams
@@ -70,7 +78,10 @@ def test_degenerate_and_varied_requests_stay_finite(case: str) -> None:
     s = state(**options[case])
     d = decide(s, KnowledgeBase.fresh(PARAMS), PARAMS, 1)
     json.dumps(d.to_dict(), allow_nan=False)  # raises on NaN/inf anywhere
-    assert len(d.assignments) == len(s.robots)
+    if case in ("goal at centre", "zero force"):  # nothing can gain: the leader plans it
+        assert d.assignments == () and yields(d.arbitration, d.rl.standable)
+    else:
+        assert len(d.assignments) == len(s.robots)
     if case == "obstacle":
         assert d.subgoal != s.goal
 

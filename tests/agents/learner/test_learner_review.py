@@ -173,7 +173,7 @@ def test_advice_carries_what_recomputes_the_arbitrators_choice() -> None:
                          SourceStats(int(a["scale_count"]), a["scale_mean"]))
     again = arbitrate(ArbiterInputs(a["ga_predicted"], a["rl_predicted"], a["rl_q"],
                                     int(a["rl_visits"]), a["discount"], stats,
-                                    a["ga_factor"], a["rl_factor"]),
+                                    a["ga_factor"], a["rl_factor"], bool(a["rl_standable"])),
                       ArbiterParams(), np.random.default_rng(0))
     assert again.p_ga == pytest.approx(advice.p_ga)
     assert again.temperature == pytest.approx(advice.temperature)
