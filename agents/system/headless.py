@@ -64,6 +64,7 @@ class HeadlessResult:
     rounds: int = 0
     rewards: list[float] = field(default_factory=list)
     choices: dict[str, int] = field(default_factory=dict)
+    final_distance: float | None = None  #: from the box's centre to the goal, at the end
 
 
 @dataclass(frozen=True)
@@ -96,7 +97,13 @@ def run_headless(resolved: ResolvedScenario, kb: KnowledgeBase, params: LearnerP
     opened = 0.0
     while team.world.sim_time < s.time_limit:
         snap = team.world.snapshot()
-        if snap.complete:
+        # The episode ends where the real one does: when the leader, looking at the box
+        # after a round, finds it safely inside the tolerance (``goal_fraction`` of it, for
+        # its estimate's error) and sends Done. The world's own test (the full tolerance)
+        # is met sooner: ending there, a box left 8-10 units off counted as arrived here
+        # and took one more round on the real system.
+        if snap.complete and strategy.goal_reached(_box(team), _goal(team), p.robot,
+                                                   p.behaviour.goal_fraction):
             out.success, out.time_to_goal = True, snap.sim_time
             break
         out.rounds += 1
@@ -109,7 +116,7 @@ def run_headless(resolved: ResolvedScenario, kb: KnowledgeBase, params: LearnerP
             d = decide(state, kb, params, seed, mode)
             pushes, source = _assignments(team, d, unreached)
             if source == "leader" and pushes:
-                kb = learn_rejection(kb, params)
+                kb = learn_rejection(kb, params, d.standable)
         if stagnant and last and pushes and plans.same_strategy(pushes, last):
             # As the coordinator does: the box is stuck and the plan did not change.
             pushes, source = plans.match(plans.perturb(pushes, rng, p.robot, p.behaviour),
@@ -147,6 +154,8 @@ def run_headless(resolved: ResolvedScenario, kb: KnowledgeBase, params: LearnerP
                                        team.world.sim_time - opened), params)
         opened = team.world.sim_time
     out.sim_time = team.world.sim_time
+    end, goal = _box(team), _goal(team)
+    out.final_distance = math.dist((end.x, end.y), (goal.x, goal.y))
     return out, kb
 
 
@@ -198,6 +207,8 @@ def _assignments(team: _Team, d: Decision, unreached: Sequence[float]
                  ) -> tuple[list[m.Assignment], str]:
     """The leader's handling of an Advice: its own plan if a contact is unreachable."""
     box, p = _box(team), team.params
+    if not d.assignments:  # the learner leaves the round to the leader's plan
+        return _own_plan(team, unreached), "leader"
     advised = plans.spaced([m.Assignment(robot=a.robot, theta=a.theta,
                                          beta=(a.beta % 1.0) % 1.0, force=a.force)
                             for a in d.assignments], box, p.robot)

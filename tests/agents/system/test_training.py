@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
 import pytest
 
 from agents.learner import knowledge
-from agents.learner.decide import TaskState
+from agents.learner.decide import Decision, TaskState
 from agents.learner.knowledge import KnowledgeBase
 from agents.learner.params import LearnerParams
+from agents.robot.params import BehaviourParams
 from agents.system.headless import run_headless
 from agents.system.training import TrainPlan, train
 from protocol import messages as m
@@ -27,6 +29,37 @@ def test_a_headless_episode_reaches_the_goal_and_learns() -> None:
     assert result.success and result.time_to_goal is not None
     assert kb.rounds == sum(v for k, v in result.choices.items() if k != "leader") > 0
     assert kb.dynamics.observations == kb.rounds
+
+
+def test_a_headless_episode_ends_where_the_leader_would_send_done() -> None:
+    # Seeds 4, 9 and 11 left the box 8.6-9.5 units off when the loop ended at the world's
+    # tolerance (10); the leader sends Done only inside goal_fraction of it (8 units), so on
+    # the real system each took one more round.
+    params, b = LearnerParams(), BehaviourParams()
+    for seed in (4, 9, 11):
+        result, _ = run_headless(resolve(PAPER.model_copy(update={"seed": seed})),
+                                 KnowledgeBase.fresh(params), params, "hybrid", seed)
+        assert result.success and result.final_distance is not None
+        assert result.final_distance <= b.goal_fraction * PAPER.goal.tolerance
+
+
+def test_a_round_the_learner_leaves_to_the_leader_is_the_leaders_plan(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """An Advice without assignments (decide.yields): the leader plans that round at once,
+    as the coordinator does, instead of counting it as a failed one."""
+    from agents.system import headless
+
+    real_decide = headless.decide  # type: ignore[attr-defined]
+
+    def decide(state: TaskState, *args: object) -> Decision:
+        d: Decision = real_decide(state, *args)  # type: ignore[arg-type]
+        return dataclasses.replace(d, assignments=())
+
+    monkeypatch.setattr(headless, "decide", decide)
+    params = LearnerParams()
+    result, _ = run_headless(resolve(PAPER.model_copy(update={"seed": 3})),
+                             KnowledgeBase.fresh(params), params, "hybrid", 3)
+    assert result.success and set(result.choices) == {"leader"}
 
 
 def test_training_accumulates_across_episodes_and_sessions(tmp_path: Path) -> None:
