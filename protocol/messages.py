@@ -330,6 +330,8 @@ class Advice(Message):
     p_ga: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]
     p_rl: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]
     choice: Literal["ga", "rl"]
+    #: The chosen proposal's pushes. Empty when neither proposal is predicted to gain
+    #: (``arbitration["yielded"]`` 1): the leader then plans the round itself.
     assignments: list[Assignment]
     #: Everything the arbitrator's choice depended on, so it can be recomputed from the log:
     #: ga_predicted, rl_predicted, rl_q, rl_visits, discount, the records (ga_count, ga_mean,
