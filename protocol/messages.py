@@ -331,7 +331,8 @@ class Advice(Message):
     p_rl: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]
     choice: Literal["ga", "rl"]
     #: The chosen proposal's pushes. Empty when neither proposal is predicted to gain
-    #: (``arbitration["yielded"]`` 1): the leader then plans the round itself.
+    #: (``arbitration["yielded"]`` 1): the leader then plans the round itself, and ``choice``
+    #: and the probabilities are still the arbitrator's, logged as they came out.
     assignments: list[Assignment]
     #: Everything the arbitrator's choice depended on, so it can be recomputed from the log:
     #: ga_predicted, rl_predicted, rl_q, rl_visits, discount, the records (ga_count, ga_mean,

@@ -322,9 +322,12 @@ class LearnerAgent(Agent):
         self.answered += 1
 
     def _remember(self, req: m.StrategyRequest, decision: Decision) -> None:
+        # A round left to the leader (decide.yields) is neither source's: if the leader's own
+        # plan for it fails, that failure is not counted against the GA or the RL.
+        choice = decision.choice if decision.assignments else None
         self._decisions[(req.term, req.round)] = Pending(
             req, (decision.subgoal[0], decision.subgoal[1]), decision.state_bin, decision.action,
-            tuple(decision.ga.genes), decision.arbitration.estimate, decision.choice,
+            tuple(decision.ga.genes), decision.arbitration.estimate, choice,
             None if decision.push is None else decision.push.context,
             None if decision.push is None else decision.push.arm, decision.standable)
         while len(self._decisions) > REMEMBERED_DECISIONS:

@@ -115,7 +115,7 @@ def run_headless(resolved: ResolvedScenario, kb: KnowledgeBase, params: LearnerP
             state = _state(team, out.rounds, stagnant, unreached)
             d = decide(state, kb, params, seed, mode)
             pushes, source = _assignments(team, d, unreached)
-            if source == "leader" and pushes:
+            if source == "leader" and pushes and d.assignments:  # refused, not left to it
                 kb = learn_rejection(kb, params, d.standable)
         if stagnant and last and pushes and plans.same_strategy(pushes, last):
             # As the coordinator does: the box is stuck and the plan did not change.

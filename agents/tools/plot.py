@@ -85,7 +85,7 @@ def _reward(ax: Axes, story: Story) -> None:
     for exp in story.experiences:
         advice = by_round.get((exp.term, exp.round))
         if advice is None or exp.source != advice.choice:
-            continue  # the leader planned that round itself (it refused, or nothing was advised)
+            continue  # the leader planned that round itself (a refusal, a yield, a perturbation)
         chosen = advice.ga if advice.choice == "ga" else advice.rl
         rounds.append(exp.round)
         predicted.append(chosen.prediction.reward)

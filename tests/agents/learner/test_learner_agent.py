@@ -234,3 +234,28 @@ def test_a_request_after_a_failed_round_is_answered_without_waiting_for_its_expe
 
     asyncio.run(body())
 
+
+
+def test_a_round_left_to_the_leader_that_fails_counts_against_neither_source(
+        tmp_path: Path) -> None:
+    # A box in the arena's corner, the goal far off: neither proposal is predicted to gain, so
+    # the advice has no assignments (decide.yields) and the leader plans that round itself. If
+    # its plan then fails, that is not the GA's or the RL's failure.
+    cornered = REQUEST.model_copy(update={"box": m.Pose(x=31.0, y=369.0, theta=0.0),
+                                          "goal": m.GoalPose(x=300.0, y=100.0)})
+
+    async def body() -> None:
+        agent, leader, got = await learner_and_leader(tmp_path / "kb.json", seed=1)
+        leader.publish(t.STRATEGY_REQUEST, cornered)
+        first = await asyncio.wait_for(got.get(), 30)
+        assert first.assignments == [] and first.arbitration["yielded"] == 1.0
+        counts = (agent.kb.arbiter.ga.count, agent.kb.arbiter.rl.count)
+        leader.publish(t.STRATEGY_REQUEST, cornered.model_copy(
+            update={"round": 2, "last_experience": 0}))
+        await asyncio.wait_for(got.get(), 30)
+        assert agent.failures == 0
+        assert (agent.kb.arbiter.ga.count, agent.kb.arbiter.rl.count) == counts
+        leader.close()
+        agent.bus.close()
+
+    asyncio.run(body())

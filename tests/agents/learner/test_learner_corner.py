@@ -69,10 +69,10 @@ def test_in_a_corner_a_trusted_rl_action_with_no_standable_contacts_is_not_advis
     assert d.arbitration.rl_value > 0.0 >= d.arbitration.ga_value  # it was the RL's, before
     assert d.choice == "ga" and d.assignments == ()  # and neither gains: the leader plans it
     # Away from the walls the same trusted Q is followed as before.
-    free = cornered((200.0, 200.0, 0.0))
-    kb = trusting_q(KnowledgeBase.fresh(PARAMS), decide(free, kb, TRAINING, 1).state_bin)
+    free, fresh = cornered((200.0, 200.0, 0.0)), KnowledgeBase.fresh(PARAMS)
+    kb = trusting_q(fresh, decide(free, fresh, TRAINING, 1).state_bin)
     d = decide(free, kb, TRAINING, 1)
-    assert d.rl.standable and len(d.assignments) == len(ROBOTS)
+    assert d.rl.standable and d.choice == "rl" and len(d.assignments) == len(ROBOTS)
 
 
 # --- what a refusal teaches ----------------------------------------------------------------------

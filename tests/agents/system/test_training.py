@@ -57,9 +57,10 @@ def test_a_round_the_learner_leaves_to_the_leader_is_the_leaders_plan(
 
     monkeypatch.setattr(headless, "decide", decide)
     params = LearnerParams()
-    result, _ = run_headless(resolve(PAPER.model_copy(update={"seed": 3})),
-                             KnowledgeBase.fresh(params), params, "hybrid", 3)
+    result, kb = run_headless(resolve(PAPER.model_copy(update={"seed": 3})),
+                              KnowledgeBase.fresh(params), params, "hybrid", 3)
     assert result.success and set(result.choices) == {"leader"}
+    assert kb.wall_margin == 0.0  # nothing was refused: the margin has nothing to learn
 
 
 def test_training_accumulates_across_episodes_and_sessions(tmp_path: Path) -> None:
