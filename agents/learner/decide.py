@@ -95,11 +95,10 @@ def decide(state: TaskState, kb: KnowledgeBase, params: LearnerParams, seed: int
         chosen = ga_prop.assignments
     if strategy == "hybrid" and yields(arb, rl_prop.standable):
         action, chosen = None, ()  # the leader plans this round itself (its fallback)
-    codes = [round(p.beta % 1.0 * ga.CODES) % ga.CODES for p in chosen]
     return Decision(state.term, state.round, seed, target, alpha, s, ga_prop, rl_prop, arb,
                     action, chosen, strategy, int(usable.sum()),
                     push_length(state, kb, params, target, rng_push),
-                    all(bool(usable[c]) for c in codes))
+                    all(bool(usable[ga.beta_code(p.beta)]) for p in chosen))
 
 
 def yields(arb: Arbitration, rl_standable: bool) -> bool:

@@ -43,7 +43,7 @@ def codes_of(betas: Sequence[float], n_robots: int) -> tuple[int, ...] | None:
     (no formation known, a different team size, or two contacts on one code)."""
     if len(betas) != n_robots or n_robots == 0:
         return None
-    codes = tuple(round((b % 1.0) * ga.CODES) % ga.CODES for b in betas)
+    codes = tuple(ga.beta_code(b) for b in betas)
     return codes if len(set(codes)) == len(codes) else None
 
 

@@ -59,8 +59,8 @@ from world.geometry import (
     wrap_angle,
 )
 
-__all__ = ["CODES", "GAResult", "Tables", "decode", "encode", "evolve", "fitness", "genes_of",
-           "goal_lut", "reference_fitness", "repair", "roulette", "tables"]
+__all__ = ["CODES", "GAResult", "Tables", "beta_code", "decode", "encode", "evolve", "fitness",
+           "genes_of", "goal_lut", "reference_fitness", "repair", "roulette", "tables"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -178,6 +178,11 @@ def goal_lut(t: Tables, toward: FloatArray, force_on: bool, torque_target: float
         lut = lut * np.asarray(usable, dtype=np.float64)[np.arange(len(t.wrench)) & (CODES - 1)]
     lut[2] -= torque_target / t.n_robots
     return np.ascontiguousarray(lut)
+
+
+def beta_code(beta: float) -> int:
+    """The β code nearest to the contact ``beta`` (any real: it wraps round the perimeter)."""
+    return round(beta % 1.0 * CODES) % CODES
 
 
 def genes_of(t: Tables, theta: FloatArray, beta: FloatArray) -> tuple[int, ...]:

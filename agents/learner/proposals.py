@@ -226,7 +226,7 @@ def assign(state: TaskState, thetas: Sequence[float], betas: Sequence[float],
                    for r, th, b in zip(state.robots, thetas, betas, strict=True))
     if usable is None:
         return pushes
-    codes = [round(b % 1.0 * ga.CODES) % ga.CODES for b in betas]
+    codes = [ga.beta_code(b) for b in betas]
     kept = tuple(p for p, c in zip(pushes, codes, strict=True) if usable[c])
     return kept or pushes
 

@@ -205,7 +205,6 @@ class ZenohTransport:
         if not self._session.is_closed():
             self._session.close()  # type: ignore[no-untyped-call]
 
-
     def _flush(self) -> None:
         """Wait until each router this session is a client of has read everything published
         so far (bounded by :data:`FLUSH_TIMEOUT_S` each): a query to the router's admin space
