@@ -87,10 +87,14 @@ def _num(x: float) -> str:
 class Runner:
     """Runs benchmark programs from the repository root and records the load around them."""
 
-    def __init__(self, root: Path, *, rounds: int, quick: bool) -> None:
+    def __init__(self, root: Path, *, rounds: int, quick: bool,
+                 scale_seeds: int | None = None) -> None:
         self.root = root
         self.rounds = rounds
         self.quick = quick
+        #: Seeds of the scale table (default: ``rounds``): its growth exponents move by about
+        #: 0.3 from seed to seed, more than any other figure from round to round.
+        self.scale_seeds = scale_seeds or rounds
         self.loads: list[float] = []
 
     def program(self, module: str, *args: str, timeout: float = 3600) -> str:
@@ -315,7 +319,8 @@ def episodes(r: Runner) -> Result:
 
 
 def scale(r: Runner) -> Result:
-    """benchmarks.scale: the scale table, one round per seed (1, 2, …; quick: 3 and 6 robots).
+    """benchmarks.scale: the scale table, one round per seed (1, 2, … ``r.scale_seeds``; quick: 3
+    and 6 robots).
 
     The growth exponents are taken within each seed's episodes (the same seed for every N and
     placement) and reported as the median over the seeds with their spread: one episode per N
@@ -325,7 +330,7 @@ def scale(r: Runner) -> Result:
     robots = ["3", "6"] if r.quick else ["3", "6", "12", "24"]
     rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory() as tmp:
-        for seed in range(1, r.rounds + 1):
+        for seed in range(1, r.scale_seeds + 1):
             path = Path(tmp) / f"scale-{seed}.json"
             r.program("benchmarks.scale", "--robots", *robots, "--seed", str(seed), "--json",
                       str(path))

@@ -1,6 +1,7 @@
 """Every benchmark of the project in one command: one JSON file, one markdown table.
 
-    python -m benchmarks.run_all [--quick] [--rounds 3] [--only bus world …] [--no-docs]
+    python -m benchmarks.run_all [--quick] [--rounds 3] [--scale-seeds N] [--only bus world …]
+                                 [--no-docs]
 
 Each benchmark runs as its own program (``python -m benchmarks.NAME``), ``--rounds`` times; a
 figure is the median of its rounds, with the spread (lowest-highest) beside it, the target and
@@ -32,11 +33,12 @@ HERE = ROOT / "benchmarks"
 BEGIN, END = "<!-- run_all:begin -->", "<!-- run_all:end -->"
 
 
-def run(names: list[str], rounds: int, quick: bool) -> tuple[list[Figure], dict[str, str]]:
+def run(names: list[str], rounds: int, quick: bool,
+        scale_seeds: int | None = None) -> tuple[list[Figure], dict[str, str]]:
     """Run the named benchmarks; their figures, and any extra markdown they produced."""
     figures: list[Figure] = []
     extras: dict[str, str] = {}
-    runner = Runner(ROOT, rounds=rounds, quick=quick)
+    runner = Runner(ROOT, rounds=rounds, quick=quick, scale_seeds=scale_seeds)
     for name in names:
         began = time.monotonic()
         print(f"== {name}", file=sys.stderr, flush=True)
@@ -54,7 +56,8 @@ def run(names: list[str], rounds: int, quick: bool) -> tuple[list[Figure], dict[
 def markdown(figures: list[Figure], meta: dict[str, Any]) -> str:
     """The summary table."""
     lines = [f"Measured {meta['date']} on {meta['cpus']} CPUs ({meta['mode']}, "
-             f"{meta['rounds']} round(s) per figure; load average 1-min during the run "
+             f"{meta['rounds']} round(s) per figure{_scale_seeds(meta)}; load average 1-min "
+             "during the run "
              f"{meta['load_min']}-{meta['load_max']}).", "",
              "| benchmark | figure | value (median) | spread | target | met? | load |",
              "|---|---|---|---|---|---|---|"]
@@ -63,6 +66,11 @@ def markdown(figures: list[Figure], meta: dict[str, Any]) -> str:
                      f"{f.target or '—'} | {f.met_text()} | {f.load_text()} |")
     notes = [f"- {f.benchmark}, {f.name}: {f.note}" for f in figures if f.note]
     return "\n".join(lines + (["", *notes] if notes else []))
+
+
+def _scale_seeds(meta: dict[str, Any]) -> str:
+    seeds = meta.get("scale_seeds")
+    return f", the scale table {seeds} seeds" if seeds and seeds != meta["rounds"] else ""
 
 
 def replace_section(path: Path, body: str) -> bool:
@@ -83,6 +91,9 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="small sizes: a fast sanity pass")
     p.add_argument("--rounds", type=int, help="rounds per benchmark (default 3; quick 2)")
+    p.add_argument("--scale-seeds", type=int,
+                   help="seeds of the scale table, one episode per N and placement each "
+                        "(default: --rounds)")
     p.add_argument("--only", nargs="+", choices=sorted(BENCHMARKS), help="these benchmarks")
     p.add_argument("--out", type=Path, default=HERE, help="folder for results.json, RESULTS.md")
     p.add_argument("--no-docs", action="store_true", help="leave the READMEs alone")
@@ -101,13 +112,16 @@ def measure(args: argparse.Namespace) -> tuple[list[Figure], dict[str, str], dic
     """Run the benchmarks ``args`` ask for; figures, extra markdown, and what the run was."""
     rounds = args.rounds or (2 if args.quick else 3)
     began = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
-    figures, extras = run(args.only or list(BENCHMARKS), rounds, args.quick)
+    if args.scale_seeds is not None and args.scale_seeds < 1:
+        raise SystemExit(f"run_all: --scale-seeds must be at least 1, got {args.scale_seeds}")
+    figures, extras = run(args.only or list(BENCHMARKS), rounds, args.quick, args.scale_seeds)
     ended = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     loads = [x for f in figures for x in f.loads]
     # The span, not only its end: a full run takes 20 minutes to hours, and the load moves.
     meta = {"date": began if began == ended else f"{began} to {ended}", "cpus": os.cpu_count(),
             "python": platform.python_version(), "mode": "quick" if args.quick else "full",
-            "rounds": rounds, "load_min": round(min(loads, default=0.0), 1),
+            "rounds": rounds, "scale_seeds": args.scale_seeds or rounds,
+            "load_min": round(min(loads, default=0.0), 1),
             "load_max": round(max(loads, default=0.0), 1)}
     return figures, extras, meta
 

@@ -92,3 +92,38 @@ def test_scale_growth_is_taken_within_each_seed() -> None:
     assert _per_seed(rows, [1, 2], "msgs_per_sim_s") is None  # no seed has that figure
     text = table(rows)
     assert "| shared | 1 | " in text and "| shared | 2 | " in text
+
+
+def test_the_scale_table_runs_its_own_number_of_seeds_and_the_record_says_so() -> None:
+    from pathlib import Path
+
+    from benchmarks.figures import Runner, scale
+    from benchmarks.run_all import markdown
+
+    class Recording(Runner):
+        """Runs nothing: writes one successful row per N for the seed it is asked for."""
+
+        def __init__(self) -> None:
+            super().__init__(Path("."), rounds=3, quick=False, scale_seeds=5)
+            self.seeds: list[int] = []
+
+        def program(self, module: str, *args: str, timeout: float = 3600) -> str:
+            import json
+            seed = int(args[args.index("--seed") + 1])
+            self.seeds.append(seed)
+            robots = [int(a) for a in args[args.index("--robots") + 1:args.index("--seed")]]
+            Path(args[args.index("--json") + 1]).write_text(json.dumps([
+                {"robots": n, "placement": "process", "seed": seed, "success": True,
+                 "wall_per_round_s": float(n), "wall_s": 1.0, "sim_s": 1.0, "sim_per_wall": 1.0,
+                 "cores": {}, "memory_mb": 1, "rounds": 1, "load": 0.0} for n in robots]))
+            return ""
+
+    runner = Recording()
+    figures, _ = scale(runner)
+    assert runner.seeds == [1, 2, 3, 4, 5]
+    per_round = next(f for f in figures if f.name.startswith("growth of wall time per round"))
+    assert per_round.values == [1.0] * 5  # wall time per round = N here: k = 1 in every seed
+    meta = {"date": "d", "cpus": 2, "mode": "full", "rounds": 3, "scale_seeds": 5,
+            "load_min": 0.0, "load_max": 1.0}
+    assert "3 round(s) per figure, the scale table 5 seeds;" in markdown(figures, meta)
+    assert "the scale table" not in markdown(figures, meta | {"scale_seeds": 3})
