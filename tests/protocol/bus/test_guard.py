@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+from enum import IntEnum
 from typing import Any
 
 import pytest
@@ -91,6 +92,34 @@ def test_huge_numbers_are_refused() -> None:
     huge = m.Push(robot="robot-1", tick=1, beta=0.5, theta=0.0, force=10 * HUGE)
     problem = refuse(make(), t.PUSH, stamped(huge, "robot-1"), "robot-1")
     assert problem is not None and "force" in problem
+
+
+class Level(IntEnum):
+    """An int subclass, judged by its value."""
+
+    LOW = 1
+    ABSURD = 10**7
+
+
+@pytest.mark.parametrize(("values", "named"), [
+    ([1.0, -HUGE, HUGE, 0, "x" * 20, True, None, b"\x00" * 9], None),
+    ([m.Pose(x=1.0, y=2.0), [m.SensedRobot(id="robot-1", x=3.0, y=4.0)], {"n": 5.0}], None),
+    ([[m.SensedRobot(id="robot-1", x=3.0, y=4.0), m.SensedRobot(id="robot-2", x=3.0,
+                                                                y=HUGE * 2)]], "y"),
+    ([{"n": 1.0, "s": -HUGE * 3}], "s"),
+    ([(1.0, (2.0, float("nan")))], "deep"),
+    ([Level.LOW, [Level.ABSURD]], "deep"),
+    ([2**70], "deep"),
+])
+def test_the_quick_check_finds_what_the_named_walk_finds(values: list[object],
+                                                         named: str | None) -> None:
+    """Nearly every message is judged by the quick check alone; it must miss nothing."""
+    from protocol.bus.guard import _any_too_big, _too_big
+
+    why = _too_big([("deep", v) for v in reversed(values)])
+    assert _any_too_big(values) is (why is not None)
+    if named is not None:
+        assert why is not None and why.startswith(f"{named} = ")
 
 
 def test_sim_time_may_not_leap_ahead_nor_go_back_on_a_world_key() -> None:
