@@ -73,6 +73,17 @@ def _scale_seeds(meta: dict[str, Any]) -> str:
     return f", the scale table {seeds} seeds" if seeds and seeds != meta["rounds"] else ""
 
 
+def _at_least_one(text: str) -> int:
+    """An argparse type: a whole number of at least 1 (argparse names the option if not)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
 def replace_section(path: Path, body: str) -> bool:
     """Put ``body`` between the markers of ``path``; False if the file has no markers."""
     if not path.exists():
@@ -91,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="small sizes: a fast sanity pass")
     p.add_argument("--rounds", type=int, help="rounds per benchmark (default 3; quick 2)")
-    p.add_argument("--scale-seeds", type=int,
+    p.add_argument("--scale-seeds", type=_at_least_one,
                    help="seeds of the scale table, one episode per N and placement each "
                         "(default: --rounds)")
     p.add_argument("--only", nargs="+", choices=sorted(BENCHMARKS), help="these benchmarks")
@@ -112,8 +123,6 @@ def measure(args: argparse.Namespace) -> tuple[list[Figure], dict[str, str], dic
     """Run the benchmarks ``args`` ask for; figures, extra markdown, and what the run was."""
     rounds = args.rounds or (2 if args.quick else 3)
     began = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
-    if args.scale_seeds is not None and args.scale_seeds < 1:
-        raise SystemExit(f"run_all: --scale-seeds must be at least 1, got {args.scale_seeds}")
     figures, extras = run(args.only or list(BENCHMARKS), rounds, args.quick, args.scale_seeds)
     ended = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     loads = [x for f in figures for x in f.loads]

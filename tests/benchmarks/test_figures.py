@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import pytest
+
 from benchmarks.figures import Figure, layout_figures, read_recorder
 
 
@@ -127,3 +129,15 @@ def test_the_scale_table_runs_its_own_number_of_seeds_and_the_record_says_so() -
             "load_min": 0.0, "load_max": 1.0}
     assert "3 round(s) per figure, the scale table 5 seeds;" in markdown(figures, meta)
     assert "the scale table" not in markdown(figures, meta | {"scale_seeds": 3})
+
+
+@pytest.mark.parametrize(("given", "said"), [("0", "must be at least 1, got 0"),
+                                             ("nine", "must be a whole number, got 'nine'")])
+def test_a_scale_seed_count_below_one_is_refused_before_anything_runs(
+        given: str, said: str, capsys: pytest.CaptureFixture[str]) -> None:
+    from benchmarks.run_all import main
+
+    with pytest.raises(SystemExit) as exited:
+        main(["--scale-seeds", given, "--no-docs"])
+    assert exited.value.code == 2
+    assert f"--scale-seeds: {said}" in capsys.readouterr().err
