@@ -1,28 +1,36 @@
 """Throughput and round trip of the typed bus against raw zenoh-python, side by side.
 
-    .venv/bin/python benchmarks/bus.py [--rounds 3] [--reps 3] [--window 1.0] [--pings 1000]
+    .venv/bin/python benchmarks/bus.py [--rounds 3] [--reps 6] [--window 0.5] [--pings 1000]
 
-One run starts an ``agents.runtime.router`` on a free loopback port and then, for every case, a
-subscriber process and a publisher process (never one process: the numbers include the wire):
+One run starts an ``agents.runtime.router`` on a free loopback port and then, per round, one
+subscriber process and one publisher process for the throughput cases (never one process: the
+numbers include the wire):
 
-* throughput ``(a)`` raw zenoh, bytes counted in the callback; ``(b)`` raw zenoh with the
-  pydantic encode and ``model_validate_json`` the bus does, no framework: the floor of this
-  stack; ``(c)`` the typed ``Bus``, ``bus.publish`` → an async handler on the subscriber's loop;
-  ``(r)`` the bus's thread→asyncio bridge alone (``subscribe_raw``, a counting handler, the raw
-  publisher of (a));
+* ``(a)`` raw zenoh, bytes counted in the callback; ``(b)`` raw zenoh with the pydantic encode
+  and ``model_validate_json`` the bus does, no framework: the floor of this stack; ``(c)`` the
+  typed ``Bus``, ``bus.publish`` → an async handler on the subscriber's loop; ``(r)`` the bus's
+  thread→asyncio bridge alone (``subscribe_raw``, a counting handler, the raw publisher of (a)).
+
+The two processes hold every case at once, each on a key of its own, and the subscriber runs
+them in turns: it names a case, the publisher sends only that case's messages as fast as it can,
+and after ``--warmup`` s (what the last case left in the pipes is gone) the subscriber counts one
+window of ``--window`` s. A cycle visits every case once, forwards and then backwards in turn
+(a b c r, r c b a, …), ``--reps`` cycles a round after one that warms up. So (b) and (c) are
+measured within a second of each other, many times, and a case cannot land on a fast minute of
+this machine while the other lands on a slow one: with a process pair per case, several seconds
+apart, (c)/(b) was about 0.65 or about 1.0 from round to round as the machine changed speed.
+
 * round trip: a ping-pong of ``Sense`` between two processes, ``(p)`` raw zenoh bridged into
   asyncio by hand (callback → ``call_soon_threadsafe`` → decode → publish the reply), ``(q)``
-  the ``Bus`` on both sides.
+  the ``Bus`` on both sides, in alternating blocks.
 
-Throughput runs on a benchmark topic that batches like raw zenoh (``SENSE`` is ``express``,
+Throughput runs on benchmark keys that batch like raw zenoh (``SENSE`` is ``express``,
 unbatched, for the control loop's latency); the round trip runs on ``SENSE``, and the raw
 baseline publishes with the same ``express``. Publishers use congestion control BLOCK, so nothing
 is lost on the wire; subscribers count what reached their handler (the bus's inboxes drop the
-oldest when full, and the table says how many). Each case
-warms up, then counts ``--reps`` windows of ``--window`` s; the median window is its result. A
-round runs every case once; ratios are taken within a round (neighbours in time share the
-machine's load) and the table shows medians over ``--rounds``. The windows are timed with
-sleep: this is a measurement, not a test.
+oldest when full, and the table says how many). A case's result is the median of its windows;
+ratios are taken within a round and the table shows medians over ``--rounds``. The windows are
+timed with sleep: this is a measurement, not a test.
 """
 
 from __future__ import annotations
@@ -44,7 +52,7 @@ import zenoh
 
 from agents.runtime.agent import loop_factory
 from agents.runtime.lifetime import PARENT_ENV
-from protocol.bus.bus import Bus
+from protocol.bus.bus import Bus, TopicStatistics
 from protocol.bus.transport import TransportConfig, ZenohTransport, free_loopback_endpoint
 from protocol.codec import encode
 from protocol.messages import Header, Pose, Sense, SensedRobot
@@ -53,22 +61,30 @@ from protocol.topics import SENSE, Topic
 RUN = "bench"
 #: Throughput runs on a topic of its own that batches (as raw zenoh does by default): SENSE is
 #: ``express``, a latency choice that would cap every case at one network frame per message.
-DATA = Topic("bench/data", Sense)
-DATA_KEY = DATA.key(RUN)
+#: Each case has its own key, ``{id}`` being the case's letter.
+DATA = Topic("bench/data/{id}", Sense)
 #: The round trip uses SENSE itself; the raw baseline publishes with the same ``express``.
 RAW_PING_KEY, RAW_PONG_KEY = (SENSE.key(RUN, i) for i in ("rawping", "rawpong"))
 #: Round trips per block; the two kinds of ping-pong alternate block by block.
 BLOCK = 50
 ROOT = Path(__file__).resolve().parents[1]
-Result = dict[str, float]
+#: A case's or a layout's figures by name: numbers (and a throughput case's windows, lists).
+Result = dict[str, Any]
 
-#: Throughput cases: name → (subscriber role, publisher role), in table order.
-CASES: dict[str, tuple[str, str]] = {
-    "(a) raw zenoh, bytes": ("sub-bytes", "pub-bytes"),
-    "(b) raw zenoh + pydantic": ("sub-pydantic", "pub-pydantic"),
-    "(c) Bus, typed, async handler": ("sub-bus", "pub-bus"),
-    "(r) Bus bridge, subscribe_raw": ("sub-bridge", "pub-bytes"),
+#: Throughput cases: name → the letter of its key, in table order.
+CASES: dict[str, str] = {
+    "(a) raw zenoh, bytes": "a",
+    "(b) raw zenoh + pydantic": "b",
+    "(c) Bus, typed, async handler": "c",
+    "(r) Bus bridge, subscribe_raw": "r",
 }
+#: The order a cycle visits the cases in (backwards every other cycle): the two of each ratio
+#: the targets are stated in, (r)/(a) and (c)/(b), next to each other.
+CYCLE = ("a", "r", "b", "c")
+#: Messages a publisher sends between two looks at which case it is to send.
+BURST = 256
+#: Seconds a subscriber waits for the first message of a case before it gives up.
+FIRST_MESSAGE_S = 30.0
 #: Round-trip cases, measured together by one pinger against one echo process.
 PINGS = ("(p) raw zenoh → asyncio", "(q) Bus")
 
@@ -123,14 +139,13 @@ async def measure(counter: Counter, args: argparse.Namespace,
     return {"msgs": statistics.median(rates), "mb": statistics.median(mbs)}
 
 
-def report(result: Result) -> None:
+def report(result: dict[str, Any]) -> None:
     """The subscriber's (or pinger's) result: one JSON line on stdout."""
     print(json.dumps(result), flush=True)
 
 
-def sub_callback(args: argparse.Namespace, decode_payload: bool) -> None:
+def counting(counter: Counter, decode_payload: bool) -> Callable[[zenoh.Sample], None]:
     """Cases (a) and (b): everything happens in zenoh's callback."""
-    counter = Counter()
 
     def on_sample(sample: zenoh.Sample) -> None:
         payload = sample.payload.to_bytes()
@@ -138,8 +153,15 @@ def sub_callback(args: argparse.Namespace, decode_payload: bool) -> None:
             Sense.model_validate_json(payload)
         counter.add(len(payload))
 
+    return on_sample
+
+
+def sub_bytes(args: argparse.Namespace) -> None:
+    """Case (a) alone, for the layout comparison (a process pair per layout)."""
+    counter = Counter()
     with zenoh.open(transport_config(args).to_zenoh()) as session:
-        sub = session.declare_subscriber(DATA_KEY, on_sample)
+        sub = session.declare_subscriber(DATA.key(RUN, CASES[LAYOUT_TP]),
+                                         counting(counter, decode_payload=False))
         print("ready", flush=True)
         counter.started.wait()
         result = asyncio.run(measure(counter, args, asyncio.sleep))  # an idle loop: a sleep
@@ -147,55 +169,155 @@ def sub_callback(args: argparse.Namespace, decode_payload: bool) -> None:
     report(result)
 
 
-async def sub_bus(args: argparse.Namespace, typed: bool) -> None:
-    """Cases (c) and (r): the bus delivers on this process's event loop."""
-    counter = Counter()
+class Windows:
+    """One throughput case's measuring windows: messages and MB a second, the subscriber
+    process's CPU per message, and what the bus's inbox dropped meanwhile."""
+
+    def __init__(self, counter: Counter, dropped: Callable[[], int]) -> None:
+        self.counter, self._dropped = counter, dropped
+        self.msgs: list[float] = []
+        self.mb: list[float] = []
+        self.cpu_us: list[float] = []
+        self.dropped = 0
+
+    async def count(self, seconds: float) -> None:
+        """Count one window of ``seconds``."""
+        c = self.counter
+        dropped0, m0, b0 = self._dropped(), c.msgs, c.bytes
+        t0, cpu0 = time.perf_counter(), time.process_time()
+        await asyncio.sleep(seconds)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - cpu0
+        if c.msgs == m0:
+            raise RuntimeError("a case's messages stopped in the middle of its window")
+        self.msgs.append((c.msgs - m0) / wall)
+        self.mb.append((c.bytes - b0) / wall / 1e6)
+        self.cpu_us.append(cpu / (c.msgs - m0) * 1e6)
+        self.dropped += self._dropped() - dropped0
+
+    def result(self) -> Result:
+        """Medians of the windows, the drops, and every window (for ratios cycle by cycle)."""
+        return {"msgs": statistics.median(self.msgs), "mb": statistics.median(self.mb),
+                "cpu_us": statistics.median(self.cpu_us), "dropped": float(self.dropped),
+                "windows_msgs": self.msgs, "windows_mb": self.mb,
+                "windows_cpu_us": self.cpu_us}
+
+
+async def sub_all(args: argparse.Namespace) -> None:
+    """Every throughput case in turns (see the module's docstring): print ``phase <letter>``
+    for the publisher, count a window once that case's messages flow, and report every case's
+    windows."""
+    transport = await asyncio.to_thread(ZenohTransport, transport_config(args))
+    bus = Bus(transport, RUN, "sub")
+    counters = {letter: Counter() for letter in CASES.values()}
     size = len(encode(sample_sense()))  # the typed handler sees models: count wire bytes
+    typed, bridged = counters["c"], counters["r"]
 
     async def on_message(msg: Sense) -> None:
-        counter.add(size)
+        typed.add(size)
 
     def on_raw(key: str, payload: bytes) -> None:
-        counter.add(len(payload))
+        bridged.add(len(payload))
 
-    bus = Bus(await asyncio.to_thread(ZenohTransport, transport_config(args)), RUN, "sub")
+    def dropped(letter: str) -> Callable[[], int]:
+        key = DATA.key(RUN, letter)  # (a) and (b) have no inbox: nothing is ever dropped
+        return lambda: bus.statistics().topics.get(key, TopicStatistics()).dropped
+
+    raw = [transport.session.declare_subscriber(DATA.key(RUN, letter),
+                                                counting(counters[letter], letter == "b"))
+           for letter in ("a", "b")]
+    bus.subscribe(DATA, on_message, id="c")
+    bus.subscribe_raw(DATA.key(RUN, "r"), on_raw)
+    windows = {letter: Windows(counter, dropped(letter)) for letter, counter in counters.items()}
     try:
-        if typed:
-            bus.subscribe(DATA, on_message)
-        else:
-            bus.subscribe_raw(DATA_KEY, on_raw)
         print("ready", flush=True)
-        await asyncio.to_thread(counter.started.wait)
-        dropped0 = bus.statistics().total().dropped
-        result = await measure(counter, args, asyncio.sleep)
-        result["dropped"] = bus.statistics().total().dropped - dropped0
+        for cycle in range(args.reps + 1):  # cycle 0 warms up
+            for letter in CYCLE if cycle % 2 == 0 else CYCLE[::-1]:
+                await flowing(letter, counters[letter])
+                await asyncio.sleep(args.warmup)
+                if cycle > 0:
+                    await windows[letter].count(args.window)
+        print("phase -", flush=True)
     finally:
+        for sub in raw:
+            sub.undeclare()  # type: ignore[no-untyped-call]
         bus.close()
-    report(result)
+    report({name: windows[letter].result() for name, letter in CASES.items()})
+
+
+async def flowing(letter: str, counter: Counter) -> None:
+    """Ask for case ``letter`` and return once its first message has arrived."""
+    print(f"phase {letter}", flush=True)
+    before, waited = counter.msgs, 0.0
+    while counter.msgs == before:
+        if waited > FIRST_MESSAGE_S:
+            raise RuntimeError(f"no message of case ({letter}) in {FIRST_MESSAGE_S:.0f} s")
+        await asyncio.sleep(0.005)
+        waited += 0.005
 
 
 # --- publisher side: as fast as BLOCK allows, until killed ---------------------------------
 
 
-def pub_raw(args: argparse.Namespace, encode_each: bool) -> None:
-    """Cases (a), (b), (r): a zenoh publisher; pre-encoded bytes or an encode per message."""
-    msg = sample_sense()
-    payload = encode(msg)
+def pub_bytes(args: argparse.Namespace) -> None:
+    """Case (a)'s publisher alone, for the layout comparison: pre-encoded bytes."""
+    payload = encode(sample_sense())
     with zenoh.open(transport_config(args).to_zenoh()) as session:
-        pub = session.declare_publisher(DATA_KEY,
+        pub = session.declare_publisher(DATA.key(RUN, CASES[LAYOUT_TP]),
                                         congestion_control=zenoh.CongestionControl.BLOCK)
         while True:
-            pub.put(encode(msg) if encode_each else payload)
+            pub.put(payload)
 
 
-async def pub_bus(args: argparse.Namespace) -> None:
-    """Case (c): ``bus.publish`` (reliable: BLOCK) in a loop that still turns."""
-    bus = Bus(await asyncio.to_thread(ZenohTransport, transport_config(args)), RUN, "world")
+async def pub_all(args: argparse.Namespace) -> None:
+    """Every throughput case's publisher; sends, as fast as BLOCK allows, the case of the
+    latest ``phase <letter>`` line on stdin (``-``: none), until stdin ends."""
+    transport = await asyncio.to_thread(ZenohTransport, transport_config(args))
+    bus = Bus(transport, RUN, "world")
     msg = sample_sense()
-    while True:
-        for _ in range(256):
-            bus.publish(DATA, msg)
-        await asyncio.sleep(0)
+    payload = encode(msg)
+
+    def raw(letter: str, encode_each: bool) -> Callable[[], None]:
+        pub = transport.session.declare_publisher(
+            DATA.key(RUN, letter), congestion_control=zenoh.CongestionControl.BLOCK)
+
+        def burst() -> None:
+            for _ in range(BURST):
+                pub.put(encode(msg) if encode_each else payload)
+
+        return burst
+
+    def typed() -> None:
+        for _ in range(BURST):
+            bus.publish(DATA, msg, id="c")
+
+    bursts = {"a": raw("a", False), "b": raw("b", True), "c": typed, "r": raw("r", False)}
+    loop = asyncio.get_running_loop()
+    wanted: list[Callable[[], None] | None] = [None]
+    changed, ended = asyncio.Event(), asyncio.Event()
+
+    def switch(letter: str) -> None:
+        wanted[0] = bursts.get(letter)
+        changed.set()
+
+    def read_phases() -> None:  # on a thread of its own: stdin blocks
+        for line in sys.stdin:
+            loop.call_soon_threadsafe(switch, line.split()[-1])
+        loop.call_soon_threadsafe(ended.set)
+
+    threading.Thread(target=read_phases, daemon=True).start()
+    try:
+        while not ended.is_set():
+            burst = wanted[0]
+            if burst is None:
+                changed.clear()
+                await asyncio.wait([asyncio.ensure_future(changed.wait()),
+                                    asyncio.ensure_future(ended.wait())],
+                                   return_when=asyncio.FIRST_COMPLETED)
+                continue
+            burst()
+            await asyncio.sleep(0)  # the phase switch arrives through the loop
+    finally:
+        bus.close()
 
 
 # --- round trip --------------------------------------------------------------------------
@@ -296,13 +418,10 @@ def as_agent(main: Coroutine[Any, Any, None]) -> None:
 
 
 ROLES: dict[str, Callable[[argparse.Namespace], object]] = {
-    "sub-bytes": lambda a: sub_callback(a, decode_payload=False),
-    "sub-pydantic": lambda a: sub_callback(a, decode_payload=True),
-    "sub-bus": lambda a: as_agent(sub_bus(a, typed=True)),
-    "sub-bridge": lambda a: as_agent(sub_bus(a, typed=False)),
-    "pub-bytes": lambda a: pub_raw(a, encode_each=False),
-    "pub-pydantic": lambda a: pub_raw(a, encode_each=True),
-    "pub-bus": lambda a: as_agent(pub_bus(a)),
+    "sub-bytes": sub_bytes,
+    "pub-bytes": pub_bytes,
+    "sub-all": lambda a: as_agent(sub_all(a)),
+    "pub-all": lambda a: as_agent(pub_all(a)),
     "echo": lambda a: as_agent(echo(a)),
     "ping": lambda a: as_agent(ping(a)),
 }
@@ -326,14 +445,16 @@ def layouts(router: str, second_router: str) -> dict[str, tuple[Place, Place]]:
     }
 
 
-def spawn(role: str, args: argparse.Namespace, place: Place) -> subprocess.Popen[str]:
-    """This program in another process, playing ``role`` at ``place``."""
+def spawn(role: str, args: argparse.Namespace, place: Place,
+          stdin: int | None = None) -> subprocess.Popen[str]:
+    """This program in another process, playing ``role`` at ``place`` (``stdin``: ``PIPE``
+    for one the conductor talks to)."""
     mode, connect, listen = place
     cmd = [sys.executable, __file__, "--role", role, "--mode", mode, "--connect", connect,
            "--listen", listen,
            "--window", str(args.window), "--reps", str(args.reps), "--warmup", str(args.warmup),
            "--pings", str(args.pings)]
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True, cwd=ROOT,
+    return subprocess.Popen(cmd, stdin=stdin, stdout=subprocess.PIPE, text=True, cwd=ROOT,
                             start_new_session=True)
 
 
@@ -363,6 +484,31 @@ def duel(first: str, second: str, args: argparse.Namespace, layout: str = "route
             stop(proc)
 
 
+def interleaved(args: argparse.Namespace) -> dict[str, Result]:
+    """Every throughput case in turns between one subscriber and one publisher (client →
+    router → client), relaying the subscriber's ``phase`` lines to the publisher: case name →
+    result."""
+    where = layouts(*args.routers)["routed"]
+    procs = [spawn("sub-all", args, where[0])]
+    try:
+        if readline(procs[0]) != "ready":
+            raise RuntimeError("sub-all did not start")
+        procs.append(publisher := spawn("pub-all", args, where[1], stdin=subprocess.PIPE))
+        assert publisher.stdin is not None
+        while (line := readline(procs[0])).startswith("phase "):
+            publisher.stdin.write(line + "\n")
+            publisher.stdin.flush()
+        if not line.startswith("{"):
+            raise RuntimeError(f"sub-all gave no result (it said {line!r})")
+        result: dict[str, Result] = json.loads(line)
+        return result
+    finally:
+        for proc in reversed(procs):
+            if proc.stdin is not None:
+                proc.stdin.close()
+            stop(proc)
+
+
 def readline(proc: subprocess.Popen[str]) -> str:
     """The next line ``proc`` prints, stripped ('' at its end)."""
     assert proc.stdout is not None
@@ -386,16 +532,27 @@ def start_router(connect: str | None = None) -> tuple[subprocess.Popen[str], str
 
 
 def ratios(tp: dict[str, Result], rt: dict[str, Result]) -> dict[str, float]:
-    """The ratios the targets are stated in, of the cases present."""
+    """The ratios the targets are stated in, of the cases present: for throughput the median
+    of the ratios of windows of one cycle (measured seconds apart), where the round has them."""
     out: dict[str, float] = {}
     if tp:
         a, b, c, r = (tp[k] for k in CASES)
-        out |= {"(b)/(a) msgs/s": b["msgs"] / a["msgs"], "(c)/(b) msgs/s": c["msgs"] / b["msgs"],
-                "(r)/(a) MB/s": r["mb"] / a["mb"]}
+        out |= {"(b)/(a) msgs/s": paired(b, a, "msgs"), "(c)/(b) msgs/s": paired(c, b, "msgs"),
+                "(r)/(a) MB/s": paired(r, a, "mb")}
     if rt:
         p, q = (rt[k] for k in PINGS)
         out["(q)/(p) median round trip"] = q["median_us"] / p["median_us"]
     return out
+
+
+def paired(top: Result, bottom: Result, unit: str) -> float:
+    """``top``/``bottom`` in ``unit``: the median of their windows' ratios cycle by cycle, or
+    (a round without windows) the ratio of their medians."""
+    tops: list[float] = top.get(f"windows_{unit}") or []
+    bottoms: list[float] = bottom.get(f"windows_{unit}") or []
+    if not tops or not bottoms:
+        return float(top[unit]) / float(bottom[unit])
+    return statistics.median(t / b for t, b in zip(tops, bottoms, strict=True))
 
 
 TARGETS = {"(b)/(a) msgs/s": "≈0.1 (the floor)", "(c)/(b) msgs/s": "≥ 0.8",
@@ -403,16 +560,20 @@ TARGETS = {"(b)/(a) msgs/s": "≈0.1 (the floor)", "(c)/(b) msgs/s": "≥ 0.8",
 
 
 def median_of(results: list[Result]) -> Result:
-    """Field-wise median of several rounds' results."""
-    return {k: statistics.median(r[k] for r in results) for k in results[0]}
+    """Field-wise median of several rounds' results (of their numbers: not the windows)."""
+    return {k: statistics.median(r[k] for r in results) for k, v in results[0].items()
+            if isinstance(v, int | float)}
 
 
 def print_table(tp: dict[str, Result], rt: dict[str, Result], rs: dict[str, float]) -> None:
     """Absolute numbers, then the ratios (medians of the per-round ratios) and targets."""
     if tp:
-        print(f"\n{'throughput, median':34} {'msgs/s':>10} {'MB/s':>8} {'dropped':>8}")
+        print(f"\n{'throughput, median':34} {'msgs/s':>10} {'MB/s':>8} {'dropped':>8} "
+              f"{'CPU µs/msg':>10}")
         for name, r in tp.items():
-            print(f"{name:34} {r['msgs']:>10.0f} {r['mb']:>8.2f} {r.get('dropped', 0):>8.0f}")
+            print(f"{name:34} {r['msgs']:>10.0f} {r['mb']:>8.2f} {r.get('dropped', 0):>8.0f} "
+                  f"{r.get('cpu_us', float('nan')):>10.1f}")
+        print("(CPU: the subscriber process's, all its threads, per message it counted)")
     if rt:
         print(f"\n{'round trip, median':34} {'median µs':>10} {'p90 µs':>8} {'lost':>8}")
         for name, r in rt.items():
@@ -426,9 +587,11 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     """Command-line options (``--role`` and ``--connect`` are for the helper processes)."""
     p = argparse.ArgumentParser(description="Typed bus vs raw zenoh: throughput, round trip.")
     p.add_argument("--rounds", type=int, default=3, help="times every case runs")
-    p.add_argument("--reps", type=int, default=3, help="measuring windows per case and round")
-    p.add_argument("--window", type=float, default=1.0, help="seconds per measuring window")
-    p.add_argument("--warmup", type=float, default=0.5, help="seconds before the first window")
+    p.add_argument("--reps", type=int, default=6,
+                   help="measuring windows per case and round (cycles through the cases)")
+    p.add_argument("--window", type=float, default=0.5, help="seconds per measuring window")
+    p.add_argument("--warmup", type=float, default=0.25,
+                   help="seconds between a case's first message and its window")
     p.add_argument("--pings", type=int, default=1000, help="measured round trips per round")
     p.add_argument("--only", choices=["throughput", "roundtrip"], help="run one half")
     p.add_argument("--json", action="store_true", help="also print every result as JSON")
@@ -449,7 +612,7 @@ def layout_round(args: argparse.Namespace) -> dict[str, Result]:
     """Raw throughput and round trip in every layout once: ``layout`` → result."""
     out: dict[str, Result] = {}
     for layout in LAYOUTS:
-        tp = duel(*CASES[LAYOUT_TP], args, layout)
+        tp = duel("sub-bytes", "pub-bytes", args, layout)
         rt = duel("echo", "ping", args, layout)
         out[layout] = {"msgs": tp["msgs"], "mb": tp["mb"],
                        "rtt_us": rt[f"{LAYOUT_RT} median_us"],
@@ -488,7 +651,7 @@ def one_round(args: argparse.Namespace) -> dict[str, Result]:
     """Every case once (client → router → client): name → result."""
     results: dict[str, Result] = {}
     if args.only != "roundtrip":
-        results |= {name: duel(*roles, args) for name, roles in CASES.items()}
+        results |= interleaved(args)
     if args.only != "throughput":
         both = duel("echo", "ping", args)
         results |= {name: {stat: both[f"{name} {stat}"] for stat in ("median_us", "p90_us", "lost")}

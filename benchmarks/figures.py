@@ -140,9 +140,14 @@ def bus(r: Runner) -> Result:
                "(b)/(a) msgs/s": (None, True, "≈ 0.1 (the floor)")}
     figs = [Figure("bus", name, [x[name] for x in per], "", text, goal, up, loads)
             for name, (goal, up, text) in targets.items()]
-    for case in ("(a) raw zenoh, bytes", "(r) Bus bridge, subscribe_raw"):
+    for case in CASES:
         figs.append(Figure("bus", case, [x[case]["msgs"] for x in rounds], " msg/s",
                            loads=loads))
+    typed, floor = "(c) Bus, typed, async handler", "(b) raw zenoh + pydantic"
+    if all("cpu_us" in x[typed] for x in rounds):  # (what the subscriber's CPU did for it)
+        figs.append(Figure("bus", "(c)/(b) subscriber CPU per message",
+                           [x[typed]["cpu_us"] / x[floor]["cpu_us"] for x in rounds], "",
+                           "(reported)", loads=loads))
     return figs + layout_figures(record.get("layouts", []), loads), ""
 
 
