@@ -55,10 +55,16 @@ def run(names: list[str], rounds: int, quick: bool,
 
 def markdown(figures: list[Figure], meta: dict[str, Any]) -> str:
     """The summary table."""
-    lines = [f"Measured {meta['date']} on {meta['cpus']} CPUs ({meta['mode']}, "
-             f"{meta['rounds']} round(s) per figure{_scale_seeds(meta)}; load average 1-min "
-             "during the run "
-             f"{meta['load_min']}-{meta['load_max']}).", "",
+    if meta.get("parts"):
+        runs = "; ".join(f"{part['date']}, {', '.join(part['benchmarks'])}: {part['rounds']} "
+                         f"round(s) per figure{_scale_seeds(part)}" for part in meta["parts"])
+        said = (f"Measured in {len(meta['parts'])} runs on {meta['cpus']} CPUs "
+                f"({meta['mode']}): {runs}; load average 1-min during the runs")
+    else:
+        said = (f"Measured {meta['date']} on {meta['cpus']} CPUs ({meta['mode']}, "
+                f"{meta['rounds']} round(s) per figure{_scale_seeds(meta)}; load average "
+                "1-min during the run")
+    lines = [f"{said} {meta['load_min']}-{meta['load_max']}).", "",
              "| benchmark | figure | value (median) | spread | target | met? | load |",
              "|---|---|---|---|---|---|---|"]
     for f in figures:
@@ -139,12 +145,14 @@ def merged(parts: list[dict[str, Any]]) -> tuple[list[Figure], dict[str, str], d
     """Several results.json (of some benchmarks each) as one: a benchmark measured again in a
     later part replaces its figures of the earlier ones (in its old place in the table)."""
     by_benchmark: dict[str, list[Figure]] = {}
-    for part in parts:
+    source: dict[str, int] = {}  # benchmark → the part its figures now come from
+    for i, part in enumerate(parts):
         got: dict[str, list[Figure]] = {}
         for raw in part["figures"]:
             figure = Figure.from_dict(raw)
             got.setdefault(figure.benchmark, []).append(figure)
         by_benchmark.update(got)
+        source |= dict.fromkeys(got, i)
     figures = [f for group in by_benchmark.values() for f in group]
     extras = {k: v for part in parts for k, v in part["extras"].items()}
     metas = [part["meta"] for part in parts]
@@ -153,6 +161,13 @@ def merged(parts: list[dict[str, Any]]) -> tuple[list[Figure], dict[str, str], d
     meta = metas[-1] | {"load_min": min(m["load_min"] for m in metas),
                         "load_max": max(m["load_max"] for m in metas),
                         "date": first if first == last else f"{first} to {last}"}
+    # Parts may differ in rounds and seeds: the record names each part that still shows.
+    shown = [(metas[i], [b for b in by_benchmark if source[b] == i])
+             for i in sorted(set(source.values()))]
+    if len(shown) > 1:
+        meta["parts"] = [{"date": m["date"], "rounds": m.get("rounds"),
+                          "scale_seeds": m.get("scale_seeds"), "benchmarks": names}
+                         for m, names in shown]
     return figures, extras, meta
 
 

@@ -61,6 +61,27 @@ def test_a_benchmark_measured_again_replaces_its_earlier_figures() -> None:
     assert (meta["load_min"], meta["load_max"]) == (6.0, 12.0)
 
 
+def test_a_record_merged_from_runs_of_different_rounds_names_each_run() -> None:
+    from benchmarks.run_all import markdown, merged
+
+    def part(date: str, rounds: int, seeds: int, *benchmarks: str) -> dict[str, Any]:
+        return {"meta": {"date": date, "load_min": 1.0, "load_max": 2.0, "cpus": 2,
+                         "mode": "full", "rounds": rounds, "scale_seeds": seeds},
+                "extras": {},
+                "figures": [Figure(b, "f", [1.0]).to_dict() for b in benchmarks]}
+
+    figures, _, meta = merged([part("13:06 to 13:37", 3, 9, "bus", "world", "scale"),
+                               part("14:00", 2, 2, "learner"),  # replaced below: not named
+                               part("15:20 to 15:26", 5, 5, "bus", "learner")])
+    head = markdown(figures, meta).splitlines()[0]
+    assert head == ("Measured in 2 runs on 2 CPUs (full): 13:06 to 13:37, world, scale: "
+                    "3 round(s) per figure, the scale table 9 seeds; 15:20 to 15:26, bus, "
+                    "learner: 5 round(s) per figure; load average 1-min during the runs "
+                    "1.0-2.0).")
+    _, _, alone = merged([part("13:06", 3, 3, "bus")])
+    assert "parts" not in alone and markdown([], alone).startswith("Measured 13:06 on 2 CPUs")
+
+
 def test_the_recorder_benchmark_output_is_read_past_the_scenarios_rates() -> None:
     # What `benchmarks.recorder --json` prints: the shipped scenarios' rates (a list), a row per
     # camera case, the live recorder's line. run_all failed on the list before.
