@@ -15,10 +15,12 @@ The two processes hold every case at once, each on a key of its own, and the sub
 them in turns: it names a case, the publisher sends only that case's messages as fast as it can,
 and after ``--warmup`` s (what the last case left in the pipes is gone) the subscriber counts one
 window of ``--window`` s. A cycle visits every case once, forwards and then backwards in turn
-(a b c r, r c b a, …), ``--reps`` cycles a round after one that warms up. So (b) and (c) are
-measured within a second of each other, many times, and a case cannot land on a fast minute of
-this machine while the other lands on a slow one: with a process pair per case, several seconds
-apart, (c)/(b) was about 0.65 or about 1.0 from round to round as the machine changed speed.
+(a r b c, c b r a, …), ``--reps`` cycles a round after one that warms up. So the two cases of
+each ratio, (r)/(a) and (c)/(b), are measured about a second apart, many times, and each ratio
+is the median of its cycles' ratios. (With a process pair per case, 5 to 10 s apart, (c)/(b) was
+about 0.65 or about 1.0 from round to round as the machine changed speed; the turns take that
+source of error out, not the machine's noise within a second.) The subscriber also reports its
+CPU per message, all its threads together.
 
 * round trip: a ping-pong of ``Sense`` between two processes, ``(p)`` raw zenoh bridged into
   asyncio by hand (callback → ``call_soon_threadsafe`` → decode → publish the reply), ``(q)``
@@ -37,6 +39,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import json
 import os
 import statistics
@@ -247,12 +250,11 @@ async def sub_all(args: argparse.Namespace) -> None:
 async def flowing(letter: str, counter: Counter) -> None:
     """Ask for case ``letter`` and return once its first message has arrived."""
     print(f"phase {letter}", flush=True)
-    before, waited = counter.msgs, 0.0
+    before, deadline = counter.msgs, time.monotonic() + FIRST_MESSAGE_S
     while counter.msgs == before:
-        if waited > FIRST_MESSAGE_S:
+        if time.monotonic() > deadline:
             raise RuntimeError(f"no message of case ({letter}) in {FIRST_MESSAGE_S:.0f} s")
         await asyncio.sleep(0.005)
-        waited += 0.005
 
 
 # --- publisher side: as fast as BLOCK allows, until killed ---------------------------------
@@ -276,9 +278,12 @@ async def pub_all(args: argparse.Namespace) -> None:
     msg = sample_sense()
     payload = encode(msg)
 
+    publishers: list[zenoh.Publisher] = []
+
     def raw(letter: str, encode_each: bool) -> Callable[[], None]:
         pub = transport.session.declare_publisher(
             DATA.key(RUN, letter), congestion_control=zenoh.CongestionControl.BLOCK)
+        publishers.append(pub)
 
         def burst() -> None:
             for _ in range(BURST):
@@ -292,31 +297,37 @@ async def pub_all(args: argparse.Namespace) -> None:
 
     bursts = {"a": raw("a", False), "b": raw("b", True), "c": typed, "r": raw("r", False)}
     loop = asyncio.get_running_loop()
-    wanted: list[Callable[[], None] | None] = [None]
-    changed, ended = asyncio.Event(), asyncio.Event()
+    wanted: Callable[[], None] | None = None
+    changed = asyncio.Event()
+    ended = False
 
-    def switch(letter: str) -> None:
-        wanted[0] = bursts.get(letter)
+    def switch(letter: str | None) -> None:
+        nonlocal wanted, ended
+        if letter is None:
+            ended = True
+        else:
+            wanted = bursts.get(letter)
         changed.set()
 
     def read_phases() -> None:  # on a thread of its own: stdin blocks
         for line in sys.stdin:
-            loop.call_soon_threadsafe(switch, line.split()[-1])
-        loop.call_soon_threadsafe(ended.set)
+            if words := line.split():
+                loop.call_soon_threadsafe(switch, words[-1])
+        loop.call_soon_threadsafe(switch, None)  # stdin ended: so does this publisher
 
     threading.Thread(target=read_phases, daemon=True).start()
     try:
-        while not ended.is_set():
-            burst = wanted[0]
+        while not ended:
+            burst = wanted
             if burst is None:
                 changed.clear()
-                await asyncio.wait([asyncio.ensure_future(changed.wait()),
-                                    asyncio.ensure_future(ended.wait())],
-                                   return_when=asyncio.FIRST_COMPLETED)
+                await changed.wait()
                 continue
             burst()
             await asyncio.sleep(0)  # the phase switch arrives through the loop
     finally:
+        for pub in publishers:
+            pub.undeclare()  # type: ignore[no-untyped-call]  # (zenoh-python #434)
         bus.close()
 
 
@@ -496,17 +507,22 @@ def interleaved(args: argparse.Namespace) -> dict[str, Result]:
         procs.append(publisher := spawn("pub-all", args, where[1], stdin=subprocess.PIPE))
         assert publisher.stdin is not None
         while (line := readline(procs[0])).startswith("phase "):
-            publisher.stdin.write(line + "\n")
-            publisher.stdin.flush()
+            try:
+                publisher.stdin.write(line + "\n")
+                publisher.stdin.flush()
+            except BrokenPipeError:
+                raise RuntimeError(f"pub-all ended (exit {publisher.wait()}) before "
+                                   f"{line!r}") from None
         if not line.startswith("{"):
             raise RuntimeError(f"sub-all gave no result (it said {line!r})")
         result: dict[str, Result] = json.loads(line)
         return result
     finally:
         for proc in reversed(procs):
+            stop(proc)  # first: closing a pipe to a dead process can raise
             if proc.stdin is not None:
-                proc.stdin.close()
-            stop(proc)
+                with contextlib.suppress(OSError):
+                    proc.stdin.close()
 
 
 def readline(proc: subprocess.Popen[str]) -> str:

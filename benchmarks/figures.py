@@ -126,7 +126,7 @@ Result = tuple[list[Figure], str]
 def bus(r: Runner) -> Result:
     """benchmarks.bus: its own rounds, ratios taken within each round; and issue #12's layout
     figures (routed and two-router against peer-to-peer, raw zenoh), also per round."""
-    from benchmarks.bus import CASES, PINGS, ratios
+    from benchmarks.bus import CASES, PINGS, paired, ratios
 
     size = ["--window", "0.5", "--reps", "2", "--pings", "300"] if r.quick else []
     out = r.program("benchmarks.bus", "--rounds", str(r.rounds), "--json", *size)
@@ -146,7 +146,7 @@ def bus(r: Runner) -> Result:
     typed, floor = "(c) Bus, typed, async handler", "(b) raw zenoh + pydantic"
     if all("cpu_us" in x[typed] for x in rounds):  # (what the subscriber's CPU did for it)
         figs.append(Figure("bus", "(c)/(b) subscriber CPU per message",
-                           [x[typed]["cpu_us"] / x[floor]["cpu_us"] for x in rounds], "",
+                           [paired(x[typed], x[floor], "cpu_us") for x in rounds], "",
                            "(reported)", loads=loads))
     return figs + layout_figures(record.get("layouts", []), loads), ""
 

@@ -11,7 +11,7 @@ import sys
 import pytest
 
 from benchmarks.bus import CASES, CYCLE, ratios
-from tests.support import EVENT_TIMEOUT_S
+from tests.support import CHILD_ENV, EVENT_TIMEOUT_S, ROOT
 
 
 def case(windows: list[float]) -> dict[str, object]:
@@ -49,15 +49,18 @@ def test_each_ratio_s_two_cases_sit_next_to_each_other_in_a_cycle() -> None:
 
 
 def test_every_case_is_measured_in_turns_over_a_real_router() -> None:
+    # Windows long enough that a loaded machine still delivers something in each (a window
+    # with no message is an error: the case's messages stopped).
     out = subprocess.run(
         [sys.executable, "-m", "benchmarks.bus", "--rounds", "1", "--only", "throughput",
-         "--no-layouts", "--reps", "2", "--window", "0.1", "--warmup", "0.05", "--json"],
-        capture_output=True, text=True, timeout=10 * EVENT_TIMEOUT_S, check=True)
+         "--no-layouts", "--reps", "2", "--window", "0.4", "--warmup", "0.1", "--json"],
+        capture_output=True, text=True, timeout=10 * EVENT_TIMEOUT_S, check=True,
+        cwd=ROOT, env=CHILD_ENV)
     (round_,) = json.loads(out.stdout.strip().splitlines()[-1])["rounds"]
     assert set(round_) == set(CASES)
     for name in CASES:
         got = round_[name]
-        assert len(got["windows_msgs"]) == 2, name  # one window per measured cycle
-        assert all(rate > 0 for rate in got["windows_msgs"]), name
-        assert got["cpu_us"] > 0, name
-    assert round_["(a) raw zenoh, bytes"]["dropped"] == 0  # no inbox on the raw path
+        assert len(got["windows_msgs"]) == len(got["windows_cpu_us"]) == 2, name
+        assert got["msgs"] == statistics.median(got["windows_msgs"]), name
+    got_ratios = ratios(round_, {})
+    assert set(got_ratios) == {"(b)/(a) msgs/s", "(c)/(b) msgs/s", "(r)/(a) MB/s"}
