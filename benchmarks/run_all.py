@@ -57,7 +57,9 @@ def markdown(figures: list[Figure], meta: dict[str, Any]) -> str:
     """The summary table."""
     if meta.get("parts"):
         runs = "; ".join(f"{part['date']}, {', '.join(part['benchmarks'])}: {part['rounds']} "
-                         f"round(s) per figure{_scale_seeds(part)}" for part in meta["parts"])
+                         f"round(s) per figure"
+                         f"{_scale_seeds(part) if 'scale' in part['benchmarks'] else ''}"
+                         for part in meta["parts"])
         said = (f"Measured in {len(meta['parts'])} runs on {meta['cpus']} CPUs "
                 f"({meta['mode']}): {runs}; load average 1-min during the runs")
     else:
@@ -143,32 +145,49 @@ def measure(args: argparse.Namespace) -> tuple[list[Figure], dict[str, str], dic
 
 def merged(parts: list[dict[str, Any]]) -> tuple[list[Figure], dict[str, str], dict[str, Any]]:
     """Several results.json (of some benchmarks each) as one: a benchmark measured again in a
-    later part replaces its figures of the earlier ones (in its old place in the table)."""
+    later part replaces its figures of the earlier ones (in its old place in the table). The
+    record's date and load are those of the runs whose figures it still shows, and when those
+    are several (a part that was itself merged counts as its runs), it names each."""
     by_benchmark: dict[str, list[Figure]] = {}
-    source: dict[str, int] = {}  # benchmark → the part its figures now come from
-    for i, part in enumerate(parts):
+    source: dict[str, dict[str, Any]] = {}  # benchmark → the run its figures now come from
+    for part in parts:
         got: dict[str, list[Figure]] = {}
         for raw in part["figures"]:
             figure = Figure.from_dict(raw)
             got.setdefault(figure.benchmark, []).append(figure)
         by_benchmark.update(got)
-        source |= dict.fromkeys(got, i)
+        runs = runs_of(part["meta"])
+        for name in got:
+            source[name] = next((run for run in runs if name in run.get("benchmarks", [name])),
+                                runs[-1])
     figures = [f for group in by_benchmark.values() for f in group]
     extras = {k: v for part in parts for k, v in part["extras"].items()}
-    metas = [part["meta"] for part in parts]
-    spans = [str(m["date"]).split(" to ") for m in metas]
+    shown: list[dict[str, Any]] = []  # the runs still shown, in the order they ran
+    for name in by_benchmark:
+        if all(run is not source[name] for run in shown):
+            shown.append(source[name])
+    shown.sort(key=lambda run: str(run["date"]))
+    spans = [str(run["date"]).split(" to ") for run in shown] or [["?"]]
     first, last = min(s[0] for s in spans), max(s[-1] for s in spans)
-    meta = metas[-1] | {"load_min": min(m["load_min"] for m in metas),
-                        "load_max": max(m["load_max"] for m in metas),
-                        "date": first if first == last else f"{first} to {last}"}
-    # Parts may differ in rounds and seeds: the record names each part that still shows.
-    shown = [(metas[i], [b for b in by_benchmark if source[b] == i])
-             for i in sorted(set(source.values()))]
+    meta = parts[-1]["meta"] | {
+        "load_min": min((run["load_min"] for run in shown), default=0.0),
+        "load_max": max((run["load_max"] for run in shown), default=0.0),
+        "date": first if first == last else f"{first} to {last}"}
+    meta = {k: v for k, v in meta.items() if k != "parts"}
     if len(shown) > 1:
-        meta["parts"] = [{"date": m["date"], "rounds": m.get("rounds"),
-                          "scale_seeds": m.get("scale_seeds"), "benchmarks": names}
-                         for m, names in shown]
+        meta["parts"] = [{"date": run["date"], "rounds": run.get("rounds"),
+                          "load_min": run["load_min"], "load_max": run["load_max"],
+                          "benchmarks": [b for b in by_benchmark if source[b] is run],
+                          **({"scale_seeds": run["scale_seeds"]} if "scale_seeds" in run else {})}
+                         for run in shown]
     return figures, extras, meta
+
+
+def runs_of(meta: dict[str, Any]) -> list[dict[str, Any]]:
+    """The runs a record's ``meta`` stands for: itself, or (a merged record) each of its parts,
+    with what a part does not say (the machine, the mode) taken from the record."""
+    whole = {k: v for k, v in meta.items() if k != "parts"}
+    return [whole | run for run in meta.get("parts", [])] or [whole]
 
 
 def write(figures: list[Figure], extras: dict[str, str], meta: dict[str, Any],

@@ -61,25 +61,49 @@ def test_a_benchmark_measured_again_replaces_its_earlier_figures() -> None:
     assert (meta["load_min"], meta["load_max"]) == (6.0, 12.0)
 
 
+def merge_part(date: str, rounds: int, seeds: int, load: float, *benchmarks: str
+               ) -> dict[str, Any]:
+    """A results.json of one run of ``benchmarks``."""
+    return {"meta": {"date": date, "load_min": load, "load_max": load + 1.0, "cpus": 2,
+                     "mode": "full", "rounds": rounds, "scale_seeds": seeds},
+            "extras": {}, "figures": [Figure(b, "f", [1.0]).to_dict() for b in benchmarks]}
+
+
 def test_a_record_merged_from_runs_of_different_rounds_names_each_run() -> None:
     from benchmarks.run_all import markdown, merged
 
-    def part(date: str, rounds: int, seeds: int, *benchmarks: str) -> dict[str, Any]:
-        return {"meta": {"date": date, "load_min": 1.0, "load_max": 2.0, "cpus": 2,
-                         "mode": "full", "rounds": rounds, "scale_seeds": seeds},
-                "extras": {},
-                "figures": [Figure(b, "f", [1.0]).to_dict() for b in benchmarks]}
-
-    figures, _, meta = merged([part("13:06 to 13:37", 3, 9, "bus", "world", "scale"),
-                               part("14:00", 2, 2, "learner"),  # replaced below: not named
-                               part("15:20 to 15:26", 5, 5, "bus", "learner")])
+    figures, _, meta = merged([merge_part("13:06 to 13:37", 3, 9, 1.0, "bus", "world", "scale"),
+                               merge_part("14:00", 2, 2, 30.0, "learner"),  # replaced below
+                               merge_part("15:20 to 15:26", 5, 5, 2.0, "bus", "learner")])
     head = markdown(figures, meta).splitlines()[0]
+    # The replaced run is not named, nor is its load of 30; seeds only for the scale's run.
     assert head == ("Measured in 2 runs on 2 CPUs (full): 13:06 to 13:37, world, scale: "
                     "3 round(s) per figure, the scale table 9 seeds; 15:20 to 15:26, bus, "
                     "learner: 5 round(s) per figure; load average 1-min during the runs "
-                    "1.0-2.0).")
-    _, _, alone = merged([part("13:06", 3, 3, "bus")])
+                    "1.0-3.0).")
+    assert meta["date"] == "13:06 to 15:26"
+    _, _, alone = merged([merge_part("13:06", 3, 3, 1.0, "bus")])
     assert "parts" not in alone and markdown([], alone).startswith("Measured 13:06 on 2 CPUs")
+
+
+def test_a_merged_record_merged_again_keeps_each_of_its_runs() -> None:
+    from benchmarks.run_all import markdown, merged
+
+    figures, extras, meta = merged([merge_part("13:06", 3, 9, 1.0, "recorder", "scale", "bus"),
+                                    merge_part("15:14", 5, 5, 2.0, "bus")])
+    record = {"meta": meta, "extras": extras, "figures": [f.to_dict() for f in figures]}
+    figures, _, meta = merged([record, merge_part("16:00", 4, 4, 3.0, "world")])
+    head = markdown(figures, meta).splitlines()[0]
+    assert head == ("Measured in 3 runs on 2 CPUs (full): 13:06, recorder, scale: 3 round(s) "
+                    "per figure, the scale table 9 seeds; 15:14, bus: 5 round(s) per figure; "
+                    "16:00, world: 4 round(s) per figure; load average 1-min during the runs "
+                    "1.0-4.0).")
+    # Measured again, a run's last benchmark takes its run out of the record.
+    figures, _, meta = merged([{"meta": meta, "extras": {},
+                                "figures": [f.to_dict() for f in figures]},
+                               merge_part("17:00", 2, 2, 0.5, "bus")])
+    assert [run["date"] for run in meta["parts"]] == ["13:06", "16:00", "17:00"]
+    assert (meta["load_min"], meta["load_max"]) == (0.5, 4.0)
 
 
 def test_the_recorder_benchmark_output_is_read_past_the_scenarios_rates() -> None:
