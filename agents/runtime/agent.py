@@ -339,6 +339,14 @@ async def _shutdown(agent: Agent, tasks: list[asyncio.Future[None]], token: Hand
             token.undeclare()
         except Exception as exc:  # closing the session below drops the token anyway
             log.warning("agent %s: liveliness token not undeclared: %r", agent.id, exc)
+    if transport is not None:
+        # Teardown's last words (the learner's final knowledge) must reach the router before
+        # the session closes: closing discards what is still queued (1 run in 9 of a recovery
+        # test lost the learner's snapshot so).
+        try:
+            await asyncio.to_thread(transport.flush)
+        except Exception as exc:
+            log.warning("agent %s: could not flush before closing: %r", agent.id, exc)
     if agent._bus is not None:
         agent._bus.close()
     elif transport is not None:

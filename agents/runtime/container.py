@@ -105,6 +105,7 @@ async def _serve(agents: list[Agent], config: TransportConfig) -> int:
         # Every member's teardown runs (and its token goes) before the session closes.
         await asyncio.gather(*members, return_exceptions=True)
         if transport is not None:
+            # (Each member flushed after its teardown; the session closes after the last.)
             transport.close()
 
 

@@ -95,6 +95,10 @@ class TransportView:
         """Watch tokens through the shared session; undeclared when this view closes."""
         return self._keep(self._shared.watch_liveliness(keyexpr, callback))
 
+    def flush(self) -> None:
+        """Wait until what the shared session published so far has reached its routers."""
+        self._shared.flush()
+
     def _keep(self, inner: Handle) -> Handle:
         handle = _ViewHandle(inner)
         with self._lock:

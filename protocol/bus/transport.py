@@ -71,6 +71,8 @@ class Transport(Protocol):
 
     def watch_liveliness(self, keyexpr: str, callback: LivelinessCallback) -> Handle: ...
 
+    def flush(self) -> None: ...
+
     def close(self) -> None: ...
 
 
@@ -200,7 +202,7 @@ class ZenohTransport:
         barrier alone in two runs of three, with a second of linger in none of five.
         """
         if linger_s > 0.0:
-            self._flush()
+            self.flush()
             time.sleep(linger_s)  # no zenoh API says when the router's queues are empty
         with self._lock:
             declared, self._declared = self._declared, []
@@ -212,12 +214,14 @@ class ZenohTransport:
         if not self._session.is_closed():
             self._session.close()  # type: ignore[no-untyped-call]
 
-    def _flush(self) -> None:
+    def flush(self) -> None:
         """Wait until each router this session is a client of has read everything published
         so far (bounded by :data:`FLUSH_TIMEOUT_S` each): a query to the router's admin space
         travels the same queue after the samples, and its reply comes once the router has read
         them. (A query to a key nobody serves is answered by the session itself and proves
         nothing.) An access-control list that denies the admin space makes it wait the bound.
+        Closing the session right after a publication can otherwise lose it (an agent's last
+        words, such as the learner's final knowledge).
         """
         if not self._publishers or self._session.is_closed():
             return
@@ -278,6 +282,9 @@ class MemoryTransport:
                        if deaf_to is not self and _matches(expr, key)]
         for callback in targets:
             callback(key, bytes(payload))
+
+    def flush(self) -> None:
+        """Nothing to wait for: :meth:`put` has delivered before it returns."""
 
     def subscribed(self, key: str) -> bool:
         """Whether a subscriber on this network (other than a deaf one of ours) matches."""
