@@ -331,26 +331,31 @@ async def _shutdown(agent: Agent, tasks: list[asyncio.Future[None]], token: Hand
         if isinstance(outcome, Exception):
             log.error("agent %s: %r while stopping", agent.id, outcome)
     try:
-        await asyncio.shield(agent.teardown())
-    except Exception:
-        log.exception("teardown of %s failed", agent.id)
-    if token is not None:
         try:
-            token.undeclare()
-        except Exception as exc:  # closing the session below drops the token anyway
-            log.warning("agent %s: liveliness token not undeclared: %r", agent.id, exc)
-    if transport is not None:
-        # Teardown's last words (the learner's final knowledge) must reach the router before
-        # the session closes: closing discards what is still queued (1 run in 9 of a recovery
-        # test lost the learner's snapshot so).
-        try:
-            await asyncio.to_thread(transport.flush)
-        except Exception as exc:
-            log.warning("agent %s: could not flush before closing: %r", agent.id, exc)
-    if agent._bus is not None:
-        agent._bus.close()
-    elif transport is not None:
-        transport.close()
+            await asyncio.shield(agent.teardown())
+        except Exception:
+            log.exception("teardown of %s failed", agent.id)
+        if token is not None:
+            try:
+                token.undeclare()
+            except Exception as exc:  # closing the session below drops the token anyway
+                log.warning("agent %s: liveliness token not undeclared: %r", agent.id, exc)
+        if transport is not None:
+            # Teardown's last words (the learner's final knowledge) must reach the router
+            # before the session closes: closing discards what is still queued (2 runs in 12
+            # of a recovery test lost the learner's snapshot so). Best effort, at most a
+            # second per router.
+            try:
+                await asyncio.to_thread(transport.flush)
+            except Exception as exc:
+                log.warning("agent %s: could not flush before closing: %r", agent.id, exc)
+    finally:
+        # Even when cancelled meanwhile (a container whose member failed): an open session
+        # can keep the process from exiting (zenoh-python #434).
+        if agent._bus is not None:
+            agent._bus.close()
+        elif transport is not None:
+            transport.close()
 
 
 def run_agent(agent: Agent) -> int:

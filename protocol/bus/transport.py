@@ -32,8 +32,8 @@ __all__ = [
 
 #: Where ``boxpush run`` opens its embedded router, and where agents connect by default.
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
-#: How long a lingering close waits for a router's reply to its flush query (a router gone or
-#: cut off: the samples are lost anyway).
+#: How long a flush (an agent stopping, a lingering close) waits for a router's reply (a router
+#: gone or cut off: the samples are lost anyway).
 FLUSH_TIMEOUT_S = 1.0
 
 
@@ -195,7 +195,7 @@ class ZenohTransport:
         """Undeclare everything explicitly, then close the session (zenoh-python #434).
 
         ``linger_s`` > 0 first waits for the router to have read everything published (see
-        :meth:`_flush`) and then that long, as a socket's SO_LINGER does: closing the session
+        :meth:`flush`) and then that long, as a socket's SO_LINGER does: closing the session
         discards what is still queued for the link or in the router's queues to slow
         subscribers. ``boxpush replay`` lost the last message of a log (the learner's 15 KB
         closing knowledge snapshot) that way, behind 3,000 others at ``--rate 0``: with the
