@@ -36,13 +36,14 @@ def publish_keys(run: str, user: str) -> list[str]:
     """The keys ``user`` may publish on in ``run`` (relative topics as in ``protocol.topics``)."""
     if user in (SUPERVISOR_USER, VIEWER_USER):
         return []
-    own = [f"heartbeat/{user}"]
+    # Every agent announces its parameters (the log's record of how it ran, for replay).
+    own = [f"heartbeat/{user}", f"params/{user}"]
     if user == "world":
         own += ["world/**", "robot/*/sense"]
     elif user == "vision":
         own += ["vision/**"]
     elif user == "learner":
-        own += ["learner/advice"]
+        own += ["learner/advice", "learner/knowledge"]
     elif user.startswith("robot-"):
         own += [f"robot/{user}/drive", f"robot/{user}/push", "team/**", "learner/request",
                 "learner/experience"]

@@ -128,3 +128,19 @@ def test_router_ids_are_ids_zenoh_accepts() -> None:
     assert len(ids) == 128
     for zid in ids:
         zenoh.Config().insert_json5("id", json.dumps(zid))
+
+
+@pytest.mark.parametrize("agent", ALL)
+def test_the_access_list_lets_every_agent_say_what_the_runtime_has_it_say(agent: str) -> None:
+    from agents.system.launch_zenoh import publish_keys
+    from protocol.topics import AGENT_PARAMS, HEARTBEAT, KNOWLEDGE
+
+    allowed = [zenoh.KeyExpr(k) for k in publish_keys("r", agent)]
+    said = [HEARTBEAT.key("r", agent), AGENT_PARAMS.key("r", agent)]
+    if agent == "learner":
+        said.append(KNOWLEDGE.key("r"))  # its knowledge snapshots, attached to the log
+    for key in said:
+        assert any(a.includes(zenoh.KeyExpr(key)) for a in allowed), key
+    # and only its own: not another agent's parameters
+    assert not any(a.includes(zenoh.KeyExpr(AGENT_PARAMS.key("r", "someone-else")))
+                   for a in allowed)
