@@ -47,7 +47,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Awaitable, Callable, Coroutine
+from collections.abc import Callable, Coroutine
 from pathlib import Path
 from typing import Any
 
@@ -128,20 +128,6 @@ class Counter:
             self.started.set()
 
 
-async def measure(counter: Counter, args: argparse.Namespace,
-                  pause: Callable[[float], Awaitable[None]]) -> Result:
-    """Warm up, count ``args.reps`` windows, and return the median rates."""
-    await pause(args.warmup)
-    rates, mbs = [], []
-    for _ in range(args.reps):
-        t0, m0, b0 = time.perf_counter(), counter.msgs, counter.bytes
-        await pause(args.window)
-        seconds = time.perf_counter() - t0
-        rates.append((counter.msgs - m0) / seconds)
-        mbs.append((counter.bytes - b0) / seconds / 1e6)
-    return {"msgs": statistics.median(rates), "mb": statistics.median(mbs)}
-
-
 def report(result: dict[str, Any]) -> None:
     """The subscriber's (or pinger's) result: one JSON line on stdout."""
     print(json.dumps(result), flush=True)
@@ -167,9 +153,18 @@ def sub_bytes(args: argparse.Namespace) -> None:
                                          counting(counter, decode_payload=False))
         print("ready", flush=True)
         counter.started.wait()
-        result = asyncio.run(measure(counter, args, asyncio.sleep))  # an idle loop: a sleep
+        result = asyncio.run(windows_of(counter, args))  # an idle loop: a sleep
         sub.undeclare()  # type: ignore[no-untyped-call]
     report(result)
+
+
+async def windows_of(counter: Counter, args: argparse.Namespace) -> Result:
+    """Warm up, then count ``args.reps`` windows of one case alone (no inbox: no drops)."""
+    await asyncio.sleep(args.warmup)
+    windows = Windows(counter, lambda: 0)
+    for _ in range(args.reps):
+        await windows.count(args.window)
+    return windows.result()
 
 
 class Windows:
@@ -549,7 +544,7 @@ def start_router(connect: str | None = None) -> tuple[subprocess.Popen[str], str
 
 def ratios(tp: dict[str, Result], rt: dict[str, Result]) -> dict[str, float]:
     """The ratios the targets are stated in, of the cases present: for throughput the median
-    of the ratios of windows of one cycle (measured seconds apart), where the round has them."""
+    of the ratios of windows of one cycle (measured about a second apart)."""
     out: dict[str, float] = {}
     if tp:
         a, b, c, r = (tp[k] for k in CASES)
@@ -562,12 +557,9 @@ def ratios(tp: dict[str, Result], rt: dict[str, Result]) -> dict[str, float]:
 
 
 def paired(top: Result, bottom: Result, unit: str) -> float:
-    """``top``/``bottom`` in ``unit``: the median of their windows' ratios cycle by cycle, or
-    (a round without windows) the ratio of their medians."""
-    tops: list[float] = top.get(f"windows_{unit}") or []
-    bottoms: list[float] = bottom.get(f"windows_{unit}") or []
-    if not tops or not bottoms:
-        return float(top[unit]) / float(bottom[unit])
+    """``top``/``bottom`` in ``unit``: the median of their windows' ratios cycle by cycle."""
+    tops: list[float] = top[f"windows_{unit}"]
+    bottoms: list[float] = bottom[f"windows_{unit}"]
     return statistics.median(t / b for t, b in zip(tops, bottoms, strict=True))
 
 

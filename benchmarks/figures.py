@@ -144,10 +144,9 @@ def bus(r: Runner) -> Result:
         figs.append(Figure("bus", case, [x[case]["msgs"] for x in rounds], " msg/s",
                            loads=loads))
     typed, floor = "(c) Bus, typed, async handler", "(b) raw zenoh + pydantic"
-    if all("cpu_us" in x[typed] for x in rounds):  # (what the subscriber's CPU did for it)
-        figs.append(Figure("bus", "(c)/(b) subscriber CPU per message",
-                           [paired(x[typed], x[floor], "cpu_us") for x in rounds], "",
-                           "(reported)", loads=loads))
+    figs.append(Figure("bus", "(c)/(b) subscriber CPU per message",
+                       [paired(x[typed], x[floor], "cpu_us") for x in rounds], "",
+                       "(reported)", loads=loads))
     return figs + layout_figures(record.get("layouts", []), loads), ""
 
 

@@ -33,14 +33,6 @@ def test_a_ratio_is_the_median_of_cycle_by_cycle_ratios_not_of_the_cases_medians
     assert got["(b)/(a) msgs/s"] == pytest.approx(0.2)
 
 
-def test_a_round_without_windows_falls_back_to_the_ratio_of_medians() -> None:
-    tp = {name: {"msgs": msgs, "mb": msgs / 100} for name, msgs in
-          zip(CASES, (400.0, 80.0, 60.0, 160.0), strict=True)}
-    got = ratios(tp, {})
-    assert got["(c)/(b) msgs/s"] == pytest.approx(0.75)
-    assert got["(r)/(a) MB/s"] == pytest.approx(0.4)
-
-
 def test_each_ratio_s_two_cases_sit_next_to_each_other_in_a_cycle() -> None:
     for pair in (("a", "r"), ("b", "c")):
         at = sorted(CYCLE.index(letter) for letter in pair)
