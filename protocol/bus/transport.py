@@ -159,16 +159,16 @@ class ZenohTransport:
         ``remote_only``: not for this session's own publications (a container delivers those
         itself, :mod:`protocol.bus.local`)."""
 
-        def on_sample(sample: zenoh.Sample) -> None:
+        def on_any(sample: zenoh.Sample) -> None:
             callback(str(sample.key_expr), sample.payload.to_bytes())
 
-        def on_sample_of(key: str) -> Callable[[zenoh.Sample], None]:
+        def on_key(sample: zenoh.Sample) -> None:
             # Every sample of a key without wildcards has that key: not asking zenoh for it
             # (a string made per sample) saves a third of this thread's time per sample,
             # which is time the event loop waits for the GIL.
-            return lambda sample: callback(key, sample.payload.to_bytes())
+            callback(keyexpr, sample.payload.to_bytes())
 
-        handler = on_sample if "*" in keyexpr else on_sample_of(keyexpr)
+        handler = on_any if "*" in keyexpr else on_key
         origin = zenoh.Locality.REMOTE if remote_only else zenoh.Locality.ANY
         return self._remember(self._session.declare_subscriber(keyexpr, handler,
                                                                allowed_origin=origin))
