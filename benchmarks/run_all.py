@@ -162,18 +162,16 @@ def merged(parts: list[dict[str, Any]]) -> tuple[list[Figure], dict[str, str], d
                                 runs[-1])
     figures = [f for group in by_benchmark.values() for f in group]
     extras = {k: v for part in parts for k, v in part["extras"].items()}
-    shown: list[dict[str, Any]] = []  # the runs still shown, in the order they ran
-    for name in by_benchmark:
-        if all(run is not source[name] for run in shown):
-            shown.append(source[name])
-    shown.sort(key=lambda run: str(run["date"]))
+    # The runs still shown (each once: several benchmarks may come from one), in time order.
+    shown = sorted({id(run): run for run in source.values()}.values(),
+                   key=lambda run: str(run["date"]))
     spans = [str(run["date"]).split(" to ") for run in shown] or [["?"]]
     first, last = min(s[0] for s in spans), max(s[-1] for s in spans)
-    meta = parts[-1]["meta"] | {
+    latest = shown[-1] if shown else parts[-1]["meta"]
+    meta = {k: v for k, v in latest.items() if k not in ("parts", "benchmarks")} | {
         "load_min": min((run["load_min"] for run in shown), default=0.0),
         "load_max": max((run["load_max"] for run in shown), default=0.0),
         "date": first if first == last else f"{first} to {last}"}
-    meta = {k: v for k, v in meta.items() if k != "parts"}
     if len(shown) > 1:
         meta["parts"] = [{"date": run["date"], "rounds": run.get("rounds"),
                           "load_min": run["load_min"], "load_max": run["load_max"],
